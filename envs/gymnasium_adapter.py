@@ -1,0 +1,225 @@
+"""The gymnasium side: parity checks of the ports and evaluation in the originals.
+
+This is the only stateful environment code. It copies a JAX physical state into the
+gymnasium original (``env.unwrapped.state``), steps both on the same actions and reports
+the differences; and it runs JAX policies (functions ``obs [N, d] -> actions [N, ...]``)
+in the originals, N episodes in lockstep so the policy is called once per time step on a
+fixed-shape batch (one compilation).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs as jenvs
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+class FixedHorizonCartPole(gym.Wrapper):
+    """seals/CartPole-v0 on gymnasium's CartPole-v1 physics.
+
+    Never terminated; reward 1.0 while the pole is upright and the cart in bounds, else
+    0.0; the time limit (500) comes from ``gym.make(..., max_episode_steps=500)``.
+    As seals does, the "stepped past termination" bookkeeping is cleared each step.
+    """
+
+    def step(self, action):
+        self.env.unwrapped.steps_beyond_terminated = None
+        obs, _, terminated, truncated, info = self.env.step(action)
+        return obs, 0.0 if terminated else 1.0, False, truncated, info
+
+
+def make_gymnasium(name: str, *, time_limit: bool = True) -> gym.Env:
+    """The gymnasium original of port ``name`` (with its time limit unless told not)."""
+    if name not in jenvs.ENV_NAMES:
+        raise ValueError(
+            f"unknown environment {name!r}; known environments: "
+            f"{', '.join(jenvs.ENV_NAMES)}"
+        )
+    limit = jenvs.TIME_LIMITS[name] if time_limit else None
+    env = gym.make(
+        jenvs.GYMNASIUM_IDS[name], max_episode_steps=limit, disable_env_checker=True
+    )
+    if name == "seals/CartPole-v0":
+        env = FixedHorizonCartPole(env)
+    return env
+
+
+def _gym_action(name: str, action: np.ndarray):
+    return np.asarray(action, np.float32).reshape(1) if name == "Pendulum-v1" else int(
+        action
+    )
+
+
+class StepParity(NamedTuple):
+    """Largest differences between one port step and one gymnasium step, per state."""
+
+    obs_abs: np.ndarray  # [N] max |obs_port - obs_gym|
+    obs_rel: np.ndarray  # [N] max |diff| / max(1, |obs_gym|)
+    reward_rel: np.ndarray  # [N] |diff| / max(1, |reward_gym|)
+    terminated_equal: np.ndarray  # [N] bool
+    gym_obs: np.ndarray  # [N, d]
+    gym_terminated: np.ndarray  # [N] bool
+
+
+def step_parity(name: str, states: np.ndarray, actions: np.ndarray) -> StepParity:
+    """Steps the port (vmapped, one call) and gymnasium once from each state.
+
+    Args:
+      name: environment name.
+      states: ``[N, d_phys]`` physical states (``pipeline_state`` layout).
+      actions: ``[N, 1]`` float torques (Pendulum) or ``[N]`` ints (CartPole).
+
+    Returns:
+      A ``StepParity`` of per-state differences.
+    """
+    env = jenvs.make(name)
+    states = np.asarray(states, np.float32)
+    reset = env.reset(jax.random.key(0))
+
+    def one(s, a):
+        return env.step(reset.replace(pipeline_state=s), a)
+
+    port = jax.jit(jax.vmap(one))(jnp.asarray(states), jnp.asarray(actions))
+    gym_env = make_gymnasium(name)
+    gym_env.reset(seed=0)
+    g_obs, g_rew, g_term = [], [], []
+    for s, a in zip(states, np.asarray(actions)):
+        gym_env.unwrapped.state = np.asarray(s, np.float64)
+        if hasattr(gym_env.unwrapped, "steps_beyond_terminated"):
+            gym_env.unwrapped.steps_beyond_terminated = None
+        o, r, term, _, _ = gym_env.step(_gym_action(name, a))
+        g_obs.append(o)
+        g_rew.append(r)
+        g_term.append(term)
+    gym_env.close()
+    g_obs, g_rew = np.asarray(g_obs, np.float64), np.asarray(g_rew, np.float64)
+    g_term = np.asarray(g_term, bool)
+    p_obs = np.asarray(port.obs, np.float64)
+    diff = np.abs(p_obs - g_obs)
+    p_term = np.asarray(port.done) > 0
+    return StepParity(
+        obs_abs=diff.max(-1),
+        obs_rel=(diff / np.maximum(1.0, np.abs(g_obs))).max(-1),
+        reward_rel=np.abs(np.asarray(port.reward) - g_rew) / np.maximum(1, np.abs(g_rew)),
+        terminated_equal=p_term == g_term,
+        gym_obs=g_obs,
+        gym_terminated=g_term,
+    )
+
+
+def episode_parity(
+    name: str, seed: int, steps: int, tol: float = 1e-4
+) -> tuple[int, np.ndarray]:
+    """Runs one episode of random actions in both from the same start state.
+
+    The states are synchronised once, at the start; afterwards each side integrates on
+    its own (float32 port, float64 gymnasium), so they drift apart.
+
+    Returns:
+      ``(steps_within_tol, max_abs_obs_diff [T])``: how many leading steps keep every
+      observation within ``tol``, and the per-step largest observation difference, up to
+      ``steps`` or the first termination.
+    """
+    rng = np.random.default_rng(seed)
+    env = jenvs.make(name)
+    state = env.reset(jax.random.key(seed))
+    step = jax.jit(env.step)
+    gym_env = make_gymnasium(name, time_limit=False)
+    gym_env.reset(seed=seed)
+    gym_env.unwrapped.state = np.asarray(state.pipeline_state, np.float64)
+    diffs = []
+    for _ in range(steps):
+        if name == "Pendulum-v1":
+            a = rng.uniform(-2, 2, size=(1,)).astype(np.float32)
+        else:
+            a = np.int32(rng.integers(2))
+        state = step(state, jnp.asarray(a))
+        o, _, term, _, _ = gym_env.step(_gym_action(name, a))
+        diffs.append(float(np.abs(np.asarray(state.obs, np.float64) - o).max()))
+        if term or bool(state.done):
+            break
+    gym_env.close()
+    diffs = np.asarray(diffs)
+    bad = np.nonzero(diffs > tol)[0]
+    return (int(bad[0]) if bad.size else len(diffs)), diffs
+
+
+class Episodes(NamedTuple):
+    """Episodes from the gymnasium original, as ragged lists (one array per episode)."""
+
+    observations: list  # [T_i + 1, d] (the final observation included)
+    actions: list  # [T_i, ...]
+    rewards: list  # [T_i]
+    terminations: list  # [T_i] bool
+    truncations: list  # [T_i] bool
+
+    @property
+    def returns(self) -> np.ndarray:
+        return np.array([r.sum() for r in self.rewards])
+
+
+def run_episodes(
+    name: str,
+    policy: Policy,
+    episodes: int,
+    seed: int = 0,
+    max_steps: int | None = None,
+) -> Episodes:
+    """Runs a batch policy in ``episodes`` gymnasium originals in lockstep.
+
+    Args:
+      name: environment name.
+      policy: ``obs [episodes, d] -> actions [episodes, ...]``, called once per step on
+        the whole batch (finished episodes' rows are ignored).
+      episodes: number of episodes, one env each, env i seeded ``seed + i``.
+      seed: base seed.
+      max_steps: an episode length shorter than the time limit (e.g. 200-step
+        demonstrations); None: the environment's time limit.
+
+    Returns:
+      ``Episodes`` with each episode's observations, actions, rewards and flags.
+    """
+    gym_envs = [make_gymnasium(name) for _ in range(episodes)]
+    obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(gym_envs)])
+    limit = max_steps or jenvs.TIME_LIMITS[name]
+    traj = [dict(o=[ob], a=[], r=[], te=[], tr=[]) for ob in obs]
+    active = np.ones(episodes, bool)
+    for t in range(limit):
+        acts = np.asarray(policy(obs.astype(np.float32)))
+        for i in np.nonzero(active)[0]:
+            o, r, te, tr, _ = gym_envs[i].step(_gym_action(name, acts[i]))
+            tr = tr or (t + 1 == limit)
+            d = traj[i]
+            d["o"].append(o)
+            d["a"].append(acts[i])
+            d["r"].append(r)
+            d["te"].append(te)
+            d["tr"].append(tr and not te)
+            obs[i] = o
+            if te or tr:
+                active[i] = False
+        if not active.any():
+            break
+    for e in gym_envs:
+        e.close()
+    return Episodes(
+        observations=[np.asarray(d["o"], np.float32) for d in traj],
+        actions=[np.asarray(d["a"]) for d in traj],
+        rewards=[np.asarray(d["r"], np.float64) for d in traj],
+        terminations=[np.asarray(d["te"], bool) for d in traj],
+        truncations=[np.asarray(d["tr"], bool) for d in traj],
+    )
+
+
+def evaluate_policy(
+    name: str, policy: Policy, episodes: int = 100, seed: int = 0
+) -> np.ndarray:
+    """Returns ``[episodes]`` true returns of ``policy`` in the gymnasium original."""
+    return run_episodes(name, policy, episodes, seed).returns

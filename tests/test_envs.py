@@ -1,0 +1,184 @@
+"""The environment ports: gymnasium parity, wrappers, jit/vmap, bad input."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+
+gym_adapter = pytest.importorskip("envs.gymnasium_adapter")
+
+N_STATES = 1000
+
+
+def _pendulum_states(rng, n):
+    # Uniform angles over several turns and speeds up to and past the +-8 clip, plus
+    # speeds just inside it, so the post-step clip is exercised both ways.
+    th = rng.uniform(-3 * np.pi, 3 * np.pi, n)
+    thdot = np.concatenate(
+        [rng.uniform(-8, 8, n - n // 4), rng.choice([-1, 1], n // 4) * rng.uniform(7.5, 8, n // 4)]
+    )
+    return np.c_[th, thdot]
+
+
+def _cartpole_states(rng, n):
+    x_lim, th_lim = 2.4, 12 * 2 * np.pi / 360
+    bulk = rng.uniform([-2.6, -3, -0.25, -3], [2.6, 3, 0.25, 3], (n // 2, 4))
+    # States within a step of the thresholds (|x| ~ 2.4, |theta| ~ 12 degrees).
+    near = rng.uniform([-0.02, -1, -0.004, -1], [0.02, 1, 0.004, 1], (n - n // 2, 4))
+    near[:, 0] += rng.choice([-1, 1], len(near)) * x_lim
+    near[::2, 0] = rng.uniform(-2, 2, len(near[::2]))
+    near[::2, 2] += rng.choice([-1, 1], len(near[::2])) * th_lim
+    return np.concatenate([bulk, near])
+
+
+@pytest.mark.parametrize("name", envs.ENV_NAMES)
+def test_one_step_parity_with_gymnasium(name):
+    rng = np.random.default_rng(0)
+    if name == "Pendulum-v1":
+        states = _pendulum_states(rng, N_STATES)
+        actions = rng.uniform(-3, 3, (N_STATES, 1)).astype(np.float32)  # past the clip
+    else:
+        states = _cartpole_states(rng, N_STATES)
+        actions = rng.integers(0, 2, N_STATES).astype(np.int32)
+    p = gym_adapter.step_parity(name, states, actions)
+    assert p.obs_rel.max() < 1e-5, p.obs_rel.max()
+    assert p.reward_rel.max() < 1e-5, p.reward_rel.max()
+    assert p.terminated_equal.all()
+    if name == "CartPole-v1":
+        # The sample really straddles the thresholds.
+        assert 0.1 < p.gym_terminated.mean() < 0.9
+
+
+def test_fixed_horizon_reward_rule_matches_cartpole_physics():
+    # seals/CartPole-v0 = CartPole-v1 physics; reward 1 iff v1 would not terminate.
+    rng = np.random.default_rng(1)
+    states = _cartpole_states(rng, N_STATES)
+    actions = rng.integers(0, 2, N_STATES).astype(np.int32)
+    v1 = gym_adapter.step_parity("CartPole-v1", states, actions)
+    env = envs.make("seals/CartPole-v0")
+    s0 = env.reset(jax.random.key(0))
+    out = jax.vmap(lambda s, a: env.step(s0.replace(pipeline_state=s), a))(
+        jnp.asarray(states, jnp.float32), jnp.asarray(actions)
+    )
+    np.testing.assert_allclose(out.obs, v1.gym_obs, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(out.reward), np.where(v1.gym_terminated, 0.0, 1.0))
+    assert not np.asarray(out.done).any()
+
+
+@pytest.mark.parametrize("name", envs.ENV_NAMES)
+def test_episodes_track_gymnasium_until_float32_drift(name):
+    # Synchronised once at the start, then each integrates alone (float32 vs float64).
+    # Measured: Pendulum stays within 1e-4 for all 200 steps; CartPole (random actions)
+    # until it falls or for 70+ steps.
+    within = [gym_adapter.episode_parity(name, seed, 200)[0] for seed in range(3)]
+    lengths = [len(gym_adapter.episode_parity(name, seed, 200)[1]) for seed in range(3)]
+    for w, n in zip(within, lengths):
+        assert w >= min(n, 50), (within, lengths)
+
+
+@pytest.mark.parametrize("name", envs.ENV_NAMES)
+def test_vmap_equals_single_steps(name):
+    env = envs.make(name)
+    n = 1024
+    keys = jax.random.split(jax.random.key(3), n)
+    states = jax.vmap(env.reset)(keys)
+    if env.discrete_actions:
+        actions = jax.random.randint(jax.random.key(4), (n,), 0, 2)
+    else:
+        actions = jax.random.uniform(jax.random.key(4), (n, 1), minval=-2, maxval=2)
+    batched = jax.jit(jax.vmap(env.step))(states, actions)
+    step = jax.jit(env.step)
+    for i in range(0, n, 97):
+        single = step(jax.tree.map(lambda x: x[i], states), actions[i])
+        np.testing.assert_array_equal(batched.obs[i], single.obs)
+        np.testing.assert_array_equal(batched.reward[i], single.reward)
+        np.testing.assert_array_equal(batched.done[i], single.done)
+
+
+def test_time_limit_and_random_auto_reset():
+    env = envs.make_training_env("Pendulum-v1", batch_size=8)
+    state = env.reset(jax.random.key(0))
+    first = state.pipeline_state
+    step = jax.jit(env.step)
+    a = jnp.zeros((8, 1))
+    for t in range(200):
+        prev = state.obs
+        state = step(state, a)
+    # Step 200 truncates (not terminates) every env, and each restarts from a new state.
+    np.testing.assert_array_equal(state.info["truncation"], np.ones(8))
+    np.testing.assert_array_equal(state.done, np.ones(8))
+    assert not np.allclose(state.pipeline_state, first)
+    assert np.all(np.abs(state.pipeline_state[:, 1]) <= 1.0)  # fresh reset: |thdot| <= 1
+    np.testing.assert_array_equal(state.info["final_obs"].shape, prev.shape)
+    state = step(state, a)
+    np.testing.assert_array_equal(state.info["steps"], np.ones(8))
+
+
+def test_cartpole_terminates_and_resets():
+    env = envs.make("CartPole-v1", episode_length=500, batch_size=4, auto_reset=True)
+    state = env.reset(jax.random.key(1))
+    step = jax.jit(env.step)
+    dones = []
+    for _ in range(40):  # always push right: falls in ~10 steps
+        state = step(state, jnp.ones((4,), jnp.int32))
+        dones.append(np.asarray(state.done))
+        assert np.all(np.abs(state.obs[:, 2]) < 0.3)
+    assert np.stack(dones).sum() >= 4
+    assert not np.asarray(state.info["truncation"]).any()
+
+
+def test_brax_first_state_reset_is_available():
+    env = envs.make("CartPole-v1", episode_length=500, batch_size=2, auto_reset=True, reset="first")
+    state = env.reset(jax.random.key(1))
+    first = np.asarray(state.obs)
+    for _ in range(40):
+        state = env.step(state, jnp.ones((2,), jnp.int32))
+        if np.asarray(state.done).all():
+            np.testing.assert_array_equal(state.obs, first)
+
+
+def test_registered_with_brax():
+    from brax import envs as brax_envs
+
+    for name in envs.ENV_NAMES:
+        assert brax_envs.get_environment(name).observation_size in (3, 4)
+
+
+def test_unknown_env_lists_known():
+    with pytest.raises(ValueError, match="known environments: Pendulum-v1, CartPole-v1"):
+        envs.make("Acrobot-v1")
+
+
+@pytest.mark.parametrize(
+    "name,action,err,msg",
+    [
+        ("Pendulum-v1", jnp.zeros(()), ValueError, r"shape \(1,\)"),
+        ("Pendulum-v1", jnp.zeros((2,)), ValueError, r"shape \(1,\)"),
+        ("Pendulum-v1", jnp.zeros((1,), jnp.int32), TypeError, "float"),
+        ("CartPole-v1", jnp.zeros((1,), jnp.int32), ValueError, r"shape \(\)"),
+        ("CartPole-v1", jnp.zeros(()), TypeError, "integer"),
+    ],
+)
+def test_bad_actions_raise_at_trace_time(name, action, err, msg):
+    env = envs.make(name)
+    state = env.reset(jax.random.key(0))
+    with pytest.raises(err, match=msg):
+        jax.jit(env.step).lower(state, action)
+
+
+def test_policy_evaluation_in_gymnasium():
+    # Always-left CartPole falls in ~10 steps; in seals it keeps stepping to 500 but earns
+    # only while upright. Pendulum with zero torque earns a negative return.
+    left = lambda obs: np.zeros(len(obs), np.int32)  # noqa: E731
+    r = gym_adapter.evaluate_policy("CartPole-v1", left, episodes=4)
+    assert np.all((r > 5) & (r < 20))
+    ep = gym_adapter.run_episodes("seals/CartPole-v0", left, episodes=2)
+    assert all(len(a) == 500 for a in ep.actions) and np.all(ep.returns < 20)
+    ep = gym_adapter.run_episodes(
+        "Pendulum-v1", lambda o: np.zeros((len(o), 1), np.float32), 3, max_steps=50
+    )
+    assert all(o.shape == (51, 3) for o in ep.observations)
+    assert all(t[-1] and not t[:-1].any() for t in ep.truncations)
+    assert np.all(ep.returns < 0)
