@@ -25,6 +25,11 @@ def _single_key(rng: jax.Array) -> jax.Array:
 class RandomAutoResetWrapper(Wrapper):
     """Resets done environments to a fresh random state of the base environment.
 
+    Drawing start states costs more than stepping these environments (threefry on the
+    CPU), so they are drawn only when needed: none when no env is done, a sixteenth of
+    the batch when few are (each done env takes its own draw, in order), the whole batch
+    otherwise. Under an outer ``vmap`` the three branches all run, as ``select``.
+
     ``state.info`` gains ``reset_key`` (the key for the next resets) and ``final_obs``
     (the observation the step reached before any reset, for bootstrapping the value of
     truncated episodes). The step counter of ``EpisodeWrapper`` is cleared as brax's
@@ -48,22 +53,48 @@ class RandomAutoResetWrapper(Wrapper):
         state = state.replace(done=jnp.zeros_like(state.done), info=info)
         state = self.env.step(state, action)
 
-        batch_shape = state.done.shape
-        base_reset = self.env.unwrapped.reset
-        if batch_shape:
-            keys = jax.random.split(reset_key, batch_shape[0])
-            fresh = jax.vmap(base_reset)(keys)
-        else:
-            fresh = base_reset(reset_key)
+        fresh_obs, fresh_ps = self._fresh(state, reset_key)
 
         def where_done(x, y):
-            done = state.done.reshape(batch_shape + (1,) * (x.ndim - len(batch_shape)))
+            done = state.done.reshape(state.done.shape + (1,) * (x.ndim - state.done.ndim))
             return jnp.where(done, x, y)
 
-        pipeline_state = jax.tree.map(
-            where_done, fresh.pipeline_state, state.pipeline_state
-        )
-        obs = jax.tree.map(where_done, fresh.obs, state.obs)
+        pipeline_state = jax.tree.map(where_done, fresh_ps, state.pipeline_state)
+        obs = jax.tree.map(where_done, fresh_obs, state.obs)
         state.info["reset_key"] = key
         state.info["final_obs"] = state.obs
         return state.replace(pipeline_state=pipeline_state, obs=obs)
+
+    def _fresh(self, state: State, key: jax.Array):
+        """``(obs, pipeline_state)`` of fresh start states, valid where ``state.done``."""
+        base_reset = self.env.unwrapped.reset
+        done = state.done > 0
+        zeros = jax.tree.map(jnp.zeros_like, (state.obs, state.pipeline_state))
+
+        def draw(n):
+            def f(key):
+                s = jax.vmap(base_reset)(jax.random.split(key, n))
+                return s.obs, s.pipeline_state
+
+            return f
+
+        def none(_):
+            return zeros
+
+        if not done.shape:  # a single environment
+
+            def one(key):
+                s = base_reset(key)
+                return s.obs, s.pipeline_state
+
+            return jax.lax.cond(done, one, none, key)
+        batch = done.shape[0]
+        few = max(1, batch // 16)
+
+        def some(key):
+            rank = jnp.clip(jnp.cumsum(done) - 1, 0, few - 1)  # the k-th done env
+            return jax.tree.map(lambda a: a[rank], draw(few)(key))
+
+        n_done = jnp.sum(done)
+        branch = jnp.where(n_done == 0, 0, jnp.where(n_done <= few, 1, 2))
+        return jax.lax.switch(branch, [none, some, draw(batch)], key)

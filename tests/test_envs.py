@@ -182,3 +182,20 @@ def test_policy_evaluation_in_gymnasium():
     assert all(o.shape == (51, 3) for o in ep.observations)
     assert all(t[-1] and not t[:-1].any() for t in ep.truncations)
     assert np.all(ep.returns < 0)
+
+
+@pytest.mark.parametrize("n_done", [0, 1, 3, 4, 5, 64])
+def test_random_reset_gives_each_done_env_its_own_fresh_state(n_done):
+    # 64 envs: up to 4 (= 64 // 16) done envs take the small draw, more the full one.
+    env = envs.make("CartPole-v1", episode_length=500, batch_size=64, auto_reset=True)
+    state = env.reset(jax.random.key(0))
+    done = np.zeros(64, np.float32)
+    done[np.random.default_rng(n_done).permutation(64)[:n_done]] = 1
+    state = state.replace(
+        done=jnp.asarray(done), pipeline_state=jnp.full((64, 4), 0.07), obs=jnp.full((64, 4), 0.07)
+    )
+    out = jax.jit(env.step)(state, jnp.zeros(64, jnp.int32))
+    reset = np.asarray(out.obs)[done > 0]
+    assert np.all(np.abs(reset) <= 0.05)
+    assert len(np.unique(reset[:, 0])) == n_done
+    assert np.all(np.abs(np.asarray(out.obs)[done == 0]) > 0.05)  # stepped, not reset
