@@ -191,9 +191,10 @@ def test_random_reset_gives_each_done_env_its_own_fresh_state(n_done):
     state = env.reset(jax.random.key(0))
     done = np.zeros(64, np.float32)
     done[np.random.default_rng(n_done).permutation(64)[:n_done]] = 1
-    state = state.replace(
-        done=jnp.asarray(done), pipeline_state=jnp.full((64, 4), 0.07), obs=jnp.full((64, 4), 0.07)
-    )
+    # Envs to finish this step start out of bounds (x = 3); the rest at 0.07 everywhere.
+    phys = np.full((64, 4), 0.07, np.float32)
+    phys[done > 0, 0] = 3.0
+    state = state.replace(pipeline_state=jnp.asarray(phys), obs=jnp.asarray(phys))
     out = jax.jit(env.step)(state, jnp.zeros(64, jnp.int32))
     reset = np.asarray(out.obs)[done > 0]
     assert np.all(np.abs(reset) <= 0.05)
