@@ -1,0 +1,77 @@
+"""EPIC distance: invariant to shaping and scale, sensitive to real differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs.reference as ref
+from jaxirl.epic import epic_distance, pearson
+
+GAMMA = 0.9
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(0)
+    n, m, d = 400, 300, 3
+    obs = jnp.asarray(rng.normal(size=(n, d)), jnp.float32)
+    next_obs = obs + 0.1 * jnp.asarray(rng.normal(size=(n, d)), jnp.float32)
+    acts = jnp.asarray(rng.normal(size=(n, 1)), jnp.float32)
+    cov_s = jnp.asarray(rng.normal(size=(m, d)), jnp.float32)
+    cov_a = jnp.asarray(rng.normal(size=(m, 1)), jnp.float32)
+    return obs, acts, next_obs, cov_s, cov_a
+
+
+def base(s, a, s2):
+    return -jnp.sum(s2**2, -1) + 0.3 * a[..., 0] * s[..., 0]
+
+
+def potential(s):
+    return 5.0 * (jnp.sin(s[..., 0]) + s[..., 1] ** 3)
+
+
+def test_shaped_and_scaled_reward_is_equivalent(data):
+    def shaped(s, a, s2):
+        return 3.0 * base(s, a, s2) + 2.0 + GAMMA * potential(s2) - potential(s)
+
+    d = epic_distance(base, shaped, *data, gamma=GAMMA)
+    assert float(d) < 1e-3
+    # Without canonicalisation the shaping is visible: plain Pearson distance is large.
+    r_a, r_b = base(*data[:3]), shaped(*data[:3])
+    assert float(jnp.sqrt((1 - pearson(r_a, r_b)) / 2)) > 0.1
+
+
+def test_different_rewards_are_far_and_negation_is_maximal(data):
+    def other(s, a, s2):
+        return jnp.cos(3 * s2[..., 2])
+
+    assert float(epic_distance(base, other, *data, gamma=GAMMA)) > 0.3
+    neg = epic_distance(base, lambda s, a, s2: -base(s, a, s2), *data, gamma=GAMMA)
+    np.testing.assert_allclose(float(neg), 1.0, atol=1e-4)
+
+
+def test_constant_reward_gives_nan_and_jits(data):
+    const = lambda s, a, s2: jnp.ones(s.shape[:-1])  # noqa: E731
+    d = jax.jit(lambda *x: epic_distance(base, const, *x, gamma=GAMMA))(*data)
+    assert np.isnan(float(d))
+
+
+def test_pendulum_state_reward_close_to_true_reward():
+    # The true Pendulum reward against its own state-only part (action cost dropped):
+    # nearly equivalent, so EPIC is small.
+    rng = np.random.default_rng(1)
+    th = rng.uniform(-np.pi, np.pi, 500)
+    thd = rng.uniform(-8, 8, 500)
+    obs = jnp.asarray(np.stack([np.cos(th), np.sin(th), thd], -1), jnp.float32)
+    acts = jnp.asarray(ref.sample_actions("Pendulum-v1", rng, 500))
+    nxt = jnp.roll(obs, 1, 0)
+
+    def true(s, a, s2):
+        return ref.true_reward("Pendulum-v1", s, a, s2)
+
+    def state_only(s, a, s2):
+        return ref.state_reward("Pendulum-v1", s)
+
+    d = epic_distance(true, state_only, obs, acts, nxt, obs, acts, gamma=0.99)
+    assert float(d) < 0.01
