@@ -1,0 +1,228 @@
+"""Tests of jaxirl.widths (host initialisers) and jaxirl.checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from jaxirl.checks import check_candidates, check_k, check_states
+from jaxirl.features import chol_factor, poly_dim
+from jaxirl.reward import PolyParams, RBFParams, rbf_widths
+from jaxirl.widths import (
+    WIDTH_METHODS,
+    estimate_intrinsic_dim,
+    init_poly,
+    init_rbf,
+    init_rbf_info,
+    median_heuristic,
+)
+
+
+def axis_blobs(d: int, n: int, sigma: float, a: float, seed: int) -> np.ndarray:
+    """2d isotropic blobs N(+-a e_j, sigma^2 I): every dim has variance a^2/d +
+    sigma^2, so standardisation scales all dims alike and keeps blobs isotropic."""
+    rng = np.random.default_rng(seed)
+    means = np.concatenate([a * np.eye(d), -a * np.eye(d)])
+    return np.concatenate([m + sigma * rng.normal(size=(n, d)) for m in means])
+
+
+@pytest.mark.parametrize("d", [2, 4])
+def test_cluster_widths_match_median_distance(d: int) -> None:
+    sigma, a = 1.0, 10.0
+    x = axis_blobs(d, n=600, sigma=sigma, a=a, seed=d)
+    info = init_rbf_info(x, 2 * d, "cluster", seed=0)
+    std = np.asarray(info.params.standardiser.std)
+    # Equal per-dim std (design of axis_blobs): sqrt(a^2/d + sigma^2).
+    np.testing.assert_allclose(std, np.sqrt(a**2 / d + sigma**2), rtol=0.1)
+    # x - mu ~ N(0, sigma^2 I_d)  =>  ||x - mu||^2 / sigma^2 ~ chi2_d, and the
+    # median commutes with the monotone map t -> sigma sqrt(t), so
+    # median ||x - mu|| = sigma sqrt(median chi2_d) (d=2: sqrt(2 ln 2) sigma =
+    # 1.177 sigma). Standardising divides distances by the per-dim std s.
+    predicted = sigma * np.sqrt(chi2.median(d)) / std.mean()
+    widths = np.exp(np.asarray(info.params.log_widths))
+    np.testing.assert_allclose(widths, predicted, rtol=0.15)
+    np.testing.assert_allclose(info.widths, widths, rtol=1e-5)
+    assert np.all(np.asarray(info.params.log_chol) == 0.0)
+    assert info.n_members.sum() == x.shape[0]
+    assert info.labels.shape == (x.shape[0],)
+
+
+def test_covariance_recovers_anisotropic_covariance() -> None:
+    rng = np.random.default_rng(0)
+    cov = np.array([[2.0, 0.9], [0.9, 0.6]])
+    blob = rng.multivariate_normal([0.0, 0.0], cov, size=2000)
+    others = [m + 0.7 * rng.normal(size=(300, 2)) for m in ([20.0, 0.0], [0.0, 20.0])]
+    x = np.concatenate([blob, *others])
+    info = init_rbf_info(x, 3, "covariance", seed=1)
+    p = info.params
+    std = np.asarray(p.standardiser.std)
+    mean = np.asarray(p.standardiser.mean)
+    centres_raw = np.asarray(p.centres) * std + mean
+    i = int(np.argmin(np.linalg.norm(centres_raw, axis=1)))  # the anisotropic one
+    chol = np.asarray(chol_factor(p.log_chol[i]), dtype=np.float64)
+    sigma_z = np.exp(2 * float(p.log_widths[i])) * chol @ chol.T
+    # Back to raw units: Sigma_raw = S Sigma_z S with S = diag(std).
+    sigma_raw = std[:, None] * sigma_z * std[None, :]
+    assert np.linalg.norm(sigma_raw - cov) / np.linalg.norm(cov) < 0.10
+    np.testing.assert_allclose(np.diag(sigma_raw), np.diag(cov), rtol=0.10)
+    np.testing.assert_allclose(sigma_raw[0, 1], cov[0, 1], rtol=0.10)
+    assert float(p.log_widths[i]) == 0.0
+    # rbf_widths reports det(Sigma_z)^(1/2d).
+    np.testing.assert_allclose(
+        rbf_widths(p)[i], np.linalg.det(sigma_z) ** 0.25, rtol=1e-4
+    )
+
+
+def test_covariance_falls_back_to_cluster_width_for_small_clusters() -> None:
+    rng = np.random.default_rng(1)
+    d = 3
+    big = [m + rng.normal(size=(100, d)) for m in (np.zeros(d), 15 * np.ones(d))]
+    tiny = np.array([[-30.0, 30.0, 0.0], [-30.0, 31.0, 0.0]])  # 2 < d + 1 members
+    x = np.concatenate([*big, tiny])
+    cov = init_rbf_info(x, 3, "covariance", seed=0)
+    clu = init_rbf_info(x, 3, "cluster", seed=0)
+    small = int(np.argmin(cov.n_members))
+    assert cov.n_members[small] == 2
+    assert np.all(np.asarray(cov.params.log_chol[small]) == 0.0)
+    np.testing.assert_allclose(
+        cov.params.log_widths[small], clu.params.log_widths[small], rtol=1e-6
+    )
+    big_ids = [i for i in range(3) if i != small]
+    assert np.any(np.asarray(cov.params.log_chol)[big_ids] != 0.0)
+
+
+def test_fixed_is_median_heuristic_and_learned_equals_cluster() -> None:
+    x = axis_blobs(2, n=100, sigma=1.0, a=6.0, seed=3)
+    fixed = init_rbf_info(x, 4, "fixed", seed=0)
+    widths = np.exp(np.asarray(fixed.params.log_widths))
+    np.testing.assert_allclose(widths, fixed.median_width, rtol=1e-5)
+    learned = init_rbf(x, 4, "learned", seed=0)
+    cluster = init_rbf(x, 4, "cluster", seed=0)
+    for a, b in zip(learned, cluster):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_median_heuristic_small_case() -> None:
+    # pairwise distances of {0, 1, 3}: 1, 3, 2 -> median 2.
+    assert median_heuristic(np.array([[0.0], [1.0], [3.0]])) == pytest.approx(2.0)
+
+
+def test_density_widths_scale_and_sparsity() -> None:
+    rng = np.random.default_rng(4)
+    tight = rng.normal(size=(300, 2)) * 0.3
+    loose = np.array([12.0, 0.0]) + rng.normal(size=(300, 2)) * 2.0
+    x = np.concatenate([tight, loose])
+    info = init_rbf_info(x, 2, "density", seed=0)
+    assert info.intrinsic_dim == 2 and info.intrinsic_dim_source == "twonn"
+    widths = np.exp(np.asarray(info.params.log_widths))
+    # Scaled so the mean width is the median heuristic.
+    assert widths.mean() == pytest.approx(info.median_width, rel=1e-5)
+    centres = np.asarray(info.params.centres)
+    sparse = int(np.argmax(centres[:, 0]))  # the loose blob at x = 12
+    assert widths[sparse] > 2 * widths[1 - sparse]
+    given_dim = init_rbf_info(x, 2, "density", seed=0, intrinsic_dim=1)
+    assert given_dim.intrinsic_dim == 1 and given_dim.intrinsic_dim_source == "given"
+
+
+def test_intrinsic_dim_of_a_cylinder_is_two() -> None:
+    # Pendulum-like [cos th, sin th, thdot] lies on a 2-D cylinder in R^3.
+    rng = np.random.default_rng(5)
+    th, thdot = rng.uniform(-np.pi, np.pi, 2000), rng.uniform(-8, 8, 2000)
+    x = np.stack([np.cos(th), np.sin(th), thdot], axis=1)
+    z = (x - x.mean(0)) / x.std(0)
+    assert estimate_intrinsic_dim(z) == 2
+    line = np.outer(rng.uniform(size=500), [1.0, 2.0, 3.0])
+    assert estimate_intrinsic_dim(line) == 1
+
+
+def test_padding_and_dtypes_and_determinism() -> None:
+    x = axis_blobs(2, n=50, sigma=1.0, a=8.0, seed=6)
+    info = init_rbf_info(x, 3, "covariance", seed=7, k_max=6)
+    p = info.params
+    assert isinstance(p, RBFParams)
+    assert p.centres.shape == (6, 2) and p.log_chol.shape == (6, 2, 2)
+    np.testing.assert_array_equal(p.mask, [1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(p.weights, 0.0)
+    assert float(p.bias) == 0.0
+    assert info.method == "covariance" and info.widths.shape == (3,)
+    q = init_rbf(x, 3, "covariance", seed=7, k_max=6)
+    for a, b in zip(p, q):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in np.asarray(p.log_chol))
+
+
+def test_init_poly() -> None:
+    x = axis_blobs(3, n=20, sigma=1.0, a=3.0, seed=8)
+    p = init_poly(x)
+    assert isinstance(p, PolyParams)
+    assert p.weights.shape == (poly_dim(3),)
+    np.testing.assert_array_equal(p.weights, 0.0)
+    np.testing.assert_allclose(p.standardiser.mean, x.mean(0), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="2-D"):
+        init_poly(np.zeros(3))
+
+
+_X = axis_blobs(2, n=10, sigma=1.0, a=5.0, seed=9)  # 40 distinct states
+
+
+@pytest.mark.parametrize(
+    ("states", "k", "method", "match"),
+    [
+        (np.zeros((0, 2)), 2, "cluster", "rows"),
+        (np.zeros(5), 2, "cluster", "2-D"),
+        (np.zeros((2, 2, 2)), 2, "cluster", "2-D"),
+        (np.where(np.arange(80).reshape(40, 2) == 7, np.nan, _X), 2, "cluster", "NaN"),
+        (np.where(np.arange(80).reshape(40, 2) == 9, np.inf, _X), 2, "cluster", "inf"),
+        (_X, 1, "cluster", r"\[2, 39\]"),
+        (_X, 40, "cluster", r"\[2, 39\]"),
+        (_X, 2.0, "cluster", "integer"),
+        (np.repeat(_X[:2], 5, axis=0), 2, "cluster", "3 distinct"),
+        (_X, 2, "gaussian", "fixed, density, cluster, covariance, learned"),
+        ([["a", "b"]], 2, "cluster", "numeric"),
+    ],
+)
+def test_init_rbf_bad_inputs(states, k, method, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        init_rbf(states, k, method, seed=0)
+
+
+def test_init_rbf_bad_keywords() -> None:
+    with pytest.raises(ValueError, match="k_max"):
+        init_rbf(_X, 3, "cluster", 0, k_max=2)
+    with pytest.raises(ValueError, match="intrinsic_dim"):
+        init_rbf(_X, 3, "density", 0, intrinsic_dim=5)
+    std = init_poly(np.zeros((3, 3)) + np.arange(3)).standardiser
+    with pytest.raises(ValueError, match="standardiser"):
+        init_rbf(_X, 3, "cluster", 0, standardiser=std)
+
+
+def test_check_states_messages() -> None:
+    x = np.ones((10, 2))
+    x[3, 1] = np.nan
+    x[7, 0] = np.inf
+    with pytest.raises(ValueError, match=r"2 of 10 rows.*first bad row index 3"):
+        check_states(x)
+    with pytest.raises(ValueError, match="dimension 2.*3 was expected"):
+        check_states(np.ones((4, 2)), dim=3)
+    with pytest.raises(ValueError, match="demos has 1 rows"):
+        check_states(np.ones((1, 2)), name="demos", min_rows=2)
+    with pytest.raises(ValueError, match="zero columns"):
+        check_states(np.ones((3, 0)))
+    out = check_states([[1, 2], [3, 4]])
+    assert out.dtype == np.float64 and out.shape == (2, 2)
+    assert WIDTH_METHODS == ("fixed", "density", "cluster", "covariance", "learned")
+
+
+def test_check_k_and_candidates() -> None:
+    assert check_k(np.int64(3), 10) == 3
+    for bad in (True, 3.0, "3", None):
+        with pytest.raises(ValueError, match="integer"):
+            check_k(bad, 10)
+    with pytest.raises(ValueError, match=r"\[2, 9\]"):
+        check_k(10, 10)
+    assert check_candidates([2, 3, np.int32(5)]) == (2, 3, 5)
+    assert check_candidates(np.array([2, 4])) == (2, 4)
+    for bad in ([], [1, 2], [2, 2.5], "23", [2, 2], None, 3, [True, 3]):
+        with pytest.raises(ValueError, match="candidates"):
+            check_candidates(bad)
