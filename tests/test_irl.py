@@ -1,0 +1,167 @@
+"""The IRL epoch: Algorithm 1's update, masks, padding, vmap, determinism, no collapse."""
+
+import dataclasses
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxirl import config, irl, ppo, widths
+from jaxirl.reward import pad_rbf
+
+ENV = "CartPole-v1"
+
+
+@pytest.fixture(scope="module")
+def expert_obs():
+    rng = np.random.default_rng(0)
+    # Three clumps of near-upright CartPole states.
+    centres = np.array([[-0.5, 0.0, 0.0, 0.0], [0.5, 0.0, 0.02, 0.0], [0.0, 0.5, -0.02, 0.3]])
+    x = centres[rng.integers(0, 3, 600)] + 0.05 * rng.normal(size=(600, 4))
+    return x.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def machine():
+    tiny = ppo.default_config(
+        ENV, warm_start=True, num_envs=4, num_steps=16, num_updates=2, num_minibatches=2
+    )
+    cfg = config.StaticConfig(env_name=ENV, ppo=tiny, rollout_envs=4, rollout_steps=20)
+    m = irl.make_irl(cfg)
+    return m, jax.jit(m.step)
+
+
+def _state(machine, expert_obs, method="learned", k=3, k_max=None, seed=0):
+    m, _ = machine
+    params = widths.init_rbf(expert_obs, k, method, seed=0, k_max=k_max)
+    hp = config.make_hparams(learn_widths=method == "learned", width_lr=0.1)
+    return m.init(jax.random.key(seed), params, hp)
+
+
+def test_weight_update_is_algorithm_1(expert_obs):
+    # SGD on L: w <- w + lr * (mu_E - mu_R), exactly (no L2, widths frozen).
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    hp = config.make_hparams(lr=0.5)
+    opt_state = irl.make_optimizer(params, hp).init(params)
+    policy_obs = jnp.asarray(expert_obs[::-1][:200].reshape(20, 10, 4) + 0.4)
+    w = jnp.ones((20, 10))
+    from jaxirl.losses import feature_expectations
+
+    mu_e, mu_p = feature_expectations(params, jnp.asarray(expert_obs), policy_obs, w)
+    new, _, _ = irl.update_reward(
+        params, opt_state, params.log_widths, hp, jnp.asarray(expert_obs), policy_obs, w
+    )
+    np.testing.assert_allclose(new.weights, 0.5 * (mu_e - mu_p), rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(new.log_widths, params.log_widths)
+    np.testing.assert_array_equal(new.centres, params.centres)
+
+
+def test_learned_widths_stay_bounded_and_finite(expert_obs):
+    # An adversarial setting: rollouts sit on single expert states, which rewards
+    # shrinking widths onto them. 300 Adam steps later the widths are bounded by
+    # init +- log_width_range and pulled back by the regulariser: no collapse, no NaN.
+    params = widths.init_rbf(expert_obs, 3, "learned", seed=0)
+    hp = config.make_hparams(learn_widths=True, width_lr=0.2, lr=5.0)
+    opt_state = irl.make_optimizer(params, hp).init(params)
+    policy_obs = jnp.asarray(np.repeat(expert_obs[:3], 40, 0).reshape(12, 10, 4) + 0.3)
+    w = jnp.ones((12, 10))
+    ex = jnp.asarray(expert_obs)
+    step = jax.jit(irl.update_reward)
+    p = params
+    for _ in range(300):
+        p, opt_state, loss = step(p, opt_state, params.log_widths, hp, ex, policy_obs, w)
+    assert np.isfinite(float(loss))
+    lo = params.log_widths - hp.log_width_range - 1e-6
+    hi = params.log_widths + hp.log_width_range + 1e-6
+    assert np.all(p.log_widths >= lo) and np.all(p.log_widths <= hi)
+    assert not np.allclose(p.log_widths, params.log_widths)  # they did learn
+    assert np.all(np.exp(p.log_widths) > 0.2 * np.exp(params.log_widths))
+
+
+def test_only_learned_method_moves_widths(machine, expert_obs):
+    _, step = machine
+    for method, moves in (("cluster", False), ("learned", True)):
+        s = _state(machine, expert_obs, method)
+        # Epoch 1 starts from w = 0, where dL/dlog(sigma) = w * (...) = 0; epoch 2 moves.
+        s2, m = step(*step(s, jnp.asarray(expert_obs))[:1], jnp.asarray(expert_obs))
+        moved = not np.allclose(s2.reward_params.log_widths, s.reward_params.log_widths)
+        assert moved == moves, method
+        assert not np.allclose(s2.reward_params.weights, 0.0)
+        assert np.isfinite(float(m["gap"])) and float(m["gap"]) > 0
+
+
+def test_frozen_hparams_keep_the_reward(machine, expert_obs):
+    m, step = machine
+    params = widths.init_rbf(expert_obs, 3, "learned", seed=0)
+    params = params._replace(weights=jnp.array([1.0, -1.0, 0.5]))
+    s = m.init(jax.random.key(0), params, irl.frozen(config.make_hparams(learn_widths=True)))
+    s2, _ = step(s, jnp.asarray(expert_obs))
+    chex.assert_trees_all_close(s2.reward_params, params)
+    assert int(s2.ppo_state.update_step) == 2  # but the policy trained
+
+
+def test_same_key_same_numbers_and_jit_equals_eager(machine, expert_obs):
+    m, step = machine
+    s = _state(machine, expert_obs)
+    a, ma = step(s, jnp.asarray(expert_obs))
+    b, mb = step(s, jnp.asarray(expert_obs))
+    chex.assert_trees_all_equal(ma, mb)
+    c, mc = m.step(s, jnp.asarray(expert_obs))
+    chex.assert_trees_all_close(ma, mc, rtol=1e-4, atol=1e-5)
+
+
+def test_padded_k_equals_unpadded(machine, expert_obs):
+    _, step = machine
+    s3 = _state(machine, expert_obs, "cluster", k=3)
+    s5 = _state(machine, expert_obs, "cluster", k=3, k_max=5)
+    a, ma = step(s3, jnp.asarray(expert_obs))
+    b, mb = step(s5, jnp.asarray(expert_obs))
+    np.testing.assert_allclose(ma["gap"], mb["gap"], rtol=1e-5)
+    np.testing.assert_allclose(mb["weights"][:3], ma["weights"], rtol=1e-5, atol=1e-8)
+    np.testing.assert_array_equal(mb["weights"][3:], 0.0)
+
+
+def test_vmapped_step_equals_single_steps(machine, expert_obs):
+    # A sweep: K in {2, 3} (padded to 3) x two width methods, one compiled call.
+    _, step = machine
+    states = [
+        _state(machine, expert_obs, method, k=k, k_max=3, seed=i)
+        for i, (method, k) in enumerate([("cluster", 2), ("learned", 3)])
+    ]
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *states)
+    out, m = jax.jit(jax.vmap(step, (0, None)))(stacked, jnp.asarray(expert_obs))
+    for i, s in enumerate(states):
+        _, mi = step(s, jnp.asarray(expert_obs))
+        chex.assert_trees_all_close(
+            jax.tree.map(lambda x: x[i], m), mi, rtol=2e-4, atol=1e-5
+        )
+
+
+def test_poly_baseline_runs_through_the_same_loop(machine, expert_obs):
+    m, _ = machine
+    poly = widths.init_poly(expert_obs)
+    s = m.init(jax.random.key(0), poly, config.make_hparams())
+    s2, met = jax.jit(m.step)(s, jnp.asarray(expert_obs))
+    assert s2.reward_params.weights.shape == (14,)  # 4 + 4*5/2
+    assert not np.allclose(s2.reward_params.weights, 0.0)
+    assert np.isfinite(float(met["gap"]))
+
+
+def test_first_episode_weights():
+    done = jnp.array([[0, 0], [1, 0], [0, 0], [0, 1]], jnp.float32)
+    trunc = jnp.zeros_like(done)
+    from jaxirl.types import Transition
+
+    t = Transition(done, done, done, done, trunc, done)
+    np.testing.assert_array_equal(
+        irl.first_episode_weights(t), [[1, 1], [1, 1], [0, 1], [0, 1]]
+    )
+
+
+def test_static_config_round_trips():
+    cfg = config.StaticConfig(env_name="Pendulum-v1", ppo=ppo.default_config("Pendulum-v1"))
+    assert config.StaticConfig.from_dict(cfg.to_dict()) == cfg
+    hash(cfg)
+    assert dataclasses.replace(cfg, rollout_envs=8) != cfg
