@@ -15,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import io
 
+from envs import _xla_flags  # noqa: F401  (first: XLA flags before the backend starts)
+
 # brax.envs imports MuJoCo's MJX, which prints "Failed to import warp" to stdout when
 # the optional warp backend is absent; the classic-control ports never use it.
 with contextlib.redirect_stdout(io.StringIO()):

@@ -200,3 +200,27 @@ def test_random_reset_gives_each_done_env_its_own_fresh_state(n_done):
     assert np.all(np.abs(reset) <= 0.05)
     assert len(np.unique(reset[:, 0])) == n_done
     assert np.all(np.abs(np.asarray(out.obs)[done == 0]) > 0.05)  # stepped, not reset
+
+
+def test_vmapped_ppo_does_not_hang():
+    # This program deadlocked XLA:CPU (all workers parked on a futex) until
+    # envs._xla_flags turned off the concurrency-optimised scheduler. Run it in a child
+    # process with a timeout so a regression fails instead of hanging the suite.
+    import subprocess
+    import sys
+
+    code = (
+        "import jax, jaxirl\n"
+        "from jaxirl import ppo\n"
+        "cfg = ppo.default_config('CartPole-v1', num_updates=5)\n"
+        "init, train = ppo.make_ppo('CartPole-v1', cfg)\n"
+        "keys = jax.random.split(jax.random.key(0), 2)\n"
+        "f = jax.jit(jax.vmap(lambda k: train(init(k), None)[1]['episode_return']))\n"
+        "print(f(keys).block_until_ready().shape)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "XLA_FLAGS"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert proc.returncode == 0, proc.stderr[-1000:]
+    assert "(2, 5)" in proc.stdout
