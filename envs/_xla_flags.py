@@ -1,9 +1,13 @@
 """Works around an XLA:CPU deadlock before JAX's CPU backend starts.
 
-With jaxlib 0.10 on this 2-core CPU, some vmapped PPO programs (e.g. 2-4 seeds of
-CartPole PPO with 2-10 updates) compile and then never finish: every XLA worker parks
-on a futex. Turning off XLA:CPU's concurrency-optimised scheduler removes the hang in
-every case we reproduced (see tests/test_envs.py::test_vmapped_ppo_does_not_hang). The
+With jaxlib 0.10 on this 2-core CPU, some vmapped programs compile and then never
+finish: every XLA worker parks on a futex. We saw it with 2-4 seeds of CartPole PPO,
+where gdb put both pool threads inside jaxlib's batched QR kernel (flax's orthogonal
+initialiser under vmap; ``jaxirl.ppo.orthogonal`` now avoids QR). Turning off XLA:CPU's
+concurrency-optimised scheduler also removed the hang in every case we reproduced, so
+it stays on as a guard for the other batched linear algebra a sweep runs (the
+triangular solves of the RBF features); see
+tests/test_envs.py::test_vmapped_ppo_does_not_hang. The
 flag is appended to ``XLA_FLAGS`` unless the user set it; it only takes effect if the
 backend has not started yet, so import ``envs`` or ``jaxirl`` before running JAX code.
 """

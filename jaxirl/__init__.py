@@ -1,0 +1,52 @@
+"""jaxirl: JAX-native inverse reinforcement learning with adaptive RBF rewards.
+
+The public API (see README.md):
+
+- K and the initial reward (host side, scikit-learn): ``select_k``, ``init_rbf``,
+  ``init_rbf_info``, ``init_poly``, ``WIDTH_METHODS``.
+- The reward (pure JAX): ``reward``, ``features``, ``rbf_features``, ``poly_features``,
+  ``RBFParams``, ``PolyParams``, ``pad_rbf``, the Flax module ``RBFReward``, and
+  ``load_reward`` for a trained run's reward.
+- The IRL loop (pure JAX): ``make_irl``, ``IRLState``, ``StaticConfig``,
+  ``make_hparams``; PPO: ``make_ppo``, ``PPOConfig``, ``default_config``.
+- Evaluation: ``epic_distance``.
+"""
+
+import envs  # noqa: F401  (first: it silences brax's MJX import message)
+from jaxirl.bandit import BanditResult, select_k
+from jaxirl.checkpoint import load_reward, load_reward_params
+from jaxirl.config import Hparams, StaticConfig, make_hparams
+from jaxirl.epic import epic_distance
+from jaxirl.features import poly_features, rbf_features
+from jaxirl.irl import IRLState, make_irl
+from jaxirl.ppo import PPOConfig, default_config, make_ppo
+from jaxirl.reward import PolyParams, RBFParams, RBFReward, features, pad_rbf, reward
+from jaxirl.widths import WIDTH_METHODS, init_poly, init_rbf, init_rbf_info
+
+__all__ = [
+    "WIDTH_METHODS",
+    "BanditResult",
+    "Hparams",
+    "IRLState",
+    "PPOConfig",
+    "PolyParams",
+    "RBFParams",
+    "RBFReward",
+    "StaticConfig",
+    "default_config",
+    "epic_distance",
+    "features",
+    "init_poly",
+    "init_rbf",
+    "init_rbf_info",
+    "load_reward",
+    "load_reward_params",
+    "make_hparams",
+    "make_irl",
+    "make_ppo",
+    "pad_rbf",
+    "poly_features",
+    "rbf_features",
+    "reward",
+    "select_k",
+]

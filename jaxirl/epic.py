@@ -64,11 +64,20 @@ def canonicalise(
 
 
 def pearson(x: jax.Array, y: jax.Array) -> jax.Array:
-    """Pearson correlation of two ``[N]`` arrays (NaN when either is constant)."""
+    """Pearson correlation of two ``[N]`` arrays.
+
+    NaN when either is constant (up to float rounding: a spread below ``1e-6`` of its
+    magnitude), where the correlation is undefined.
+    """
     xc, yc = x - x.mean(), y - y.mean()
-    denom = jnp.sqrt((xc**2).sum() * (yc**2).sum())
-    safe = jnp.where(denom > 0, denom, 1.0)
-    return jnp.where(denom > 0, (xc * yc).sum() / safe, jnp.nan)
+    sx, sy = jnp.sqrt((xc**2).mean()), jnp.sqrt((yc**2).mean())
+
+    def varies(s, v):
+        return s > 1e-6 * jnp.maximum(jnp.abs(v).max(), 1e-30)
+
+    ok = varies(sx, x) & varies(sy, y)
+    rho = (xc * yc).mean() / jnp.where(ok, sx * sy, 1.0)
+    return jnp.where(ok, jnp.clip(rho, -1.0, 1.0), jnp.nan)
 
 
 def pearson_distance(x: jax.Array, y: jax.Array) -> jax.Array:

@@ -75,3 +75,10 @@ def test_pendulum_state_reward_close_to_true_reward():
 
     d = epic_distance(true, state_only, obs, acts, nxt, obs, acts, gamma=0.99)
     assert float(d) < 0.01
+
+
+def test_pearson_of_a_constant_is_nan_even_after_float_rounding():
+    ones = jnp.ones(6561, jnp.float32)  # its float32 mean is not exactly 1
+    y = jnp.linspace(0, 1, 6561)
+    assert np.isnan(float(pearson(ones, y)))
+    np.testing.assert_allclose(float(pearson(y, 2 * y + 1)), 1.0, atol=1e-6)

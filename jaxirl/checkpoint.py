@@ -1,0 +1,184 @@
+"""Checkpoints and saved rewards: flax msgpack serialisation, atomic writes, no pickle.
+
+Every write goes to a temporary file in the target's directory and is then renamed
+over the target (``os.replace``), so an interrupted or failed write never leaves a
+half-written checkpoint. Typed PRNG keys are stored as their key data.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization
+
+
+class CheckpointError(ValueError):
+    """A checkpoint or saved reward that cannot be read back into the expected shape."""
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Writes ``data`` to ``path`` through a temp file and a rename."""
+    path = os.fspath(path)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path) or ".", prefix=".tmp-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, (np.ndarray, jax.Array)):
+        return np.asarray(x).tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _is_key(x) -> bool:
+    return isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _to_host(tree):
+    return jax.tree.map(
+        lambda x: np.asarray(jax.random.key_data(x)) if _is_key(x) else np.asarray(x), tree
+    )
+
+
+def to_bytes(tree) -> bytes:
+    """msgpack bytes of a pytree of arrays (keys as key data)."""
+    return serialization.to_bytes(_to_host(jax.device_get(tree)))
+
+
+def from_bytes(template, data: bytes, what: str = "checkpoint"):
+    """Restores a pytree shaped like ``template``; checks every leaf's shape and dtype."""
+    host_template = _to_host(template)
+    try:
+        restored = serialization.from_bytes(host_template, data)
+    except Exception as e:  # msgpack/structure errors
+        raise CheckpointError(f"{what} does not match the expected structure: {e}") from e
+    flat_t, treedef = jax.tree.flatten(template)
+    flat_h = jax.tree.leaves(host_template)
+    flat_r = jax.tree.leaves(restored)
+    if len(flat_r) != len(flat_h):
+        raise CheckpointError(
+            f"{what} has {len(flat_r)} arrays, expected {len(flat_h)}"
+        )
+    out = []
+    for i, (t, h, r) in enumerate(zip(flat_t, flat_h, flat_r)):
+        r = np.asarray(r)
+        if r.shape != h.shape or r.dtype != h.dtype:
+            raise CheckpointError(
+                f"{what}: array {i} has shape {r.shape} {r.dtype}, expected "
+                f"{h.shape} {h.dtype}"
+            )
+        out.append(jax.random.wrap_key_data(jnp.asarray(r), impl=jax.random.key_impl(t))
+                   if _is_key(t) else jnp.asarray(r))
+    return jax.tree.unflatten(treedef, out)
+
+
+def save(path: str | os.PathLike, tree) -> None:
+    """Saves a pytree atomically."""
+    atomic_write_bytes(path, to_bytes(tree))
+
+
+def load(path: str | os.PathLike, template, what: str | None = None):
+    """Loads a pytree saved by ``save`` into ``template``'s structure."""
+    what = what or f"checkpoint {os.fspath(path)}"
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except FileNotFoundError:
+        raise CheckpointError(f"{what}: no such file") from None
+    return from_bytes(template, data, what)
+
+
+# --------------------------------------------------------------------- saved rewards
+REWARD_FILE = "reward.msgpack"
+REWARD_META = "reward.json"
+
+
+def _reward_template(meta: dict):
+    from jaxirl.features import Standardiser, poly_dim
+    from jaxirl.reward import PolyParams, RBFParams
+
+    d = int(meta["state_dim"])
+    f32 = jnp.float32
+    std = Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32))
+    if meta["kind"] == "rbf":
+        k = int(meta["k_max"])
+        return RBFParams(
+            centres=jnp.zeros((k, d), f32),
+            log_widths=jnp.zeros((k,), f32),
+            log_chol=jnp.zeros((k, d, d), f32),
+            weights=jnp.zeros((k,), f32),
+            bias=jnp.zeros((), f32),
+            mask=jnp.zeros((k,), f32),
+            standardiser=std,
+        )
+    if meta["kind"] == "poly":
+        return PolyParams(
+            weights=jnp.zeros((poly_dim(d),), f32), bias=jnp.zeros((), f32), standardiser=std
+        )
+    raise CheckpointError(f"unknown reward kind {meta['kind']!r}")
+
+
+def save_reward(run_dir: str | os.PathLike, params, extra: dict | None = None) -> None:
+    """Saves reward parameters (and what is needed to rebuild their shapes)."""
+    from jaxirl.reward import RBFParams, state_dim
+
+    meta = {
+        "kind": "rbf" if isinstance(params, RBFParams) else "poly",
+        "state_dim": state_dim(params),
+        "k_max": int(params.weights.shape[0]),
+        **(extra or {}),
+    }
+    save(os.path.join(run_dir, REWARD_FILE), params)
+    atomic_write_json(os.path.join(run_dir, REWARD_META), meta)
+
+
+def load_reward_params(run_dir: str | os.PathLike):
+    """The reward parameters saved in ``run_dir`` (``RBFParams`` or ``PolyParams``)."""
+    meta_path = os.path.join(run_dir, REWARD_META)
+    try:
+        with open(meta_path) as f:
+            meta = json.load(f)
+    except FileNotFoundError:
+        raise CheckpointError(f"{meta_path}: no saved reward in {run_dir}") from None
+    except json.JSONDecodeError as e:
+        raise CheckpointError(f"{meta_path}: not valid JSON ({e})") from None
+    return load(
+        os.path.join(run_dir, REWARD_FILE), _reward_template(meta), f"reward in {run_dir}"
+    )
+
+
+def load_reward(run_dir: str | os.PathLike):
+    """The learned reward of a run as a function of raw observations.
+
+    Returns:
+      ``reward_fn(obs [..., d]) -> [...]``, pure JAX (usable under ``jit``, ``grad``
+      and ``vmap``); the parameters are closed over.
+    """
+    from jaxirl.reward import reward
+
+    params = load_reward_params(run_dir)
+
+    def reward_fn(obs):
+        return reward(params, obs)
+
+    return reward_fn

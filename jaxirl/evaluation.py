@@ -1,0 +1,85 @@
+"""How good a learned reward is: agreement with the true reward, and policies' returns.
+
+Host-side glue around pure functions: Pearson correlation of the learned and the true
+state reward on expert states and on a uniform grid, and the EPIC distance
+(``jaxirl.epic``) on the demonstrations' transitions; returns of JAX policies in the
+gymnasium originals come from ``envs.gymnasium_adapter``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs.reference as ref
+from jaxirl.epic import epic_distance, pearson
+from jaxirl.reward import RewardParams, reward
+
+
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+def reward_agreement(
+    env_name: str,
+    params: RewardParams,
+    expert_obs: np.ndarray,
+    transitions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    gamma: float = 0.99,
+    seed: int = 0,
+    max_transitions: int = 2000,
+) -> dict[str, float | None]:
+    """Correlations and EPIC distance between the learned and the true reward.
+
+    Args:
+      env_name: environment name.
+      params: learned reward parameters (a state-only reward ``R(s)``).
+      expert_obs: ``[N, d]`` expert states.
+      transitions: ``(obs [M, d], actions [M, ...], next_obs [M, d])`` from the
+        demonstrations for EPIC; None skips EPIC.
+      gamma: EPIC's discount.
+      seed: seed of the subsamples and of the coverage actions.
+      max_transitions: subsample size for EPIC (its cost is quadratic).
+
+    Returns:
+      ``corr_expert``, ``corr_grid`` (Pearson correlations with the true state reward,
+      None where the true reward is constant on those states, as in CartPole-v1) and
+      ``epic`` (None where undefined, same reason, or skipped).
+    """
+    rng = np.random.default_rng(seed)
+    grid = ref.obs_grid(env_name)
+    f_learned = jax.jit(lambda x: reward(params, x))
+    f_true = jax.jit(lambda x: ref.state_reward(env_name, x))
+    out = {
+        "corr_expert": _finite_or_none(
+            pearson(f_learned(expert_obs), f_true(expert_obs))
+        ),
+        "corr_grid": _finite_or_none(pearson(f_learned(grid), f_true(grid))),
+        "epic": None,
+    }
+    if transitions is not None:
+        obs, act, nxt = transitions
+        idx = rng.choice(len(obs), min(len(obs), max_transitions), replace=False)
+        obs, act, nxt = (jnp.asarray(a[idx]) for a in (obs, act, nxt))
+        cov = jnp.asarray(expert_obs[rng.choice(len(expert_obs), 512)])
+        cov_a = jnp.asarray(ref.sample_actions(env_name, rng, 512))
+
+        def learned(s, a, s2):
+            return reward(params, s)
+
+        def true(s, a, s2):
+            return ref.true_reward(env_name, s, a, s2)
+
+        d = jax.jit(
+            lambda *x: epic_distance(learned, true, *x, gamma=gamma)
+        )(obs, act, nxt, cov, cov_a)
+        out["epic"] = _finite_or_none(d)
+    return out
+
+
+def summarise_returns(returns: np.ndarray) -> dict[str, float]:
+    return {"mean": float(np.mean(returns)), "std": float(np.std(returns))}

@@ -1,0 +1,365 @@
+"""PPO: invariants (vmap, jit, keys, warm start), injected rewards, GAE, policies.
+
+Compilation dominates on CPU, so the compiled functions are built once per module
+(``functools.cache``) and shared; the configs are tiny except where learning is the
+point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import chex
+import flax.linen as nn
+import jax
+import jax.extend.core as jex_core
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs import gymnasium_adapter
+from jaxirl import ppo
+from jaxirl.types import Transition
+
+TINY = ppo.PPOConfig(
+    num_envs=2,
+    num_steps=8,
+    num_updates=2,
+    update_epochs=1,
+    num_minibatches=2,
+    anneal_lr=True,
+    anneal_horizon=4,
+    hidden_sizes=(16,),
+    normalize_obs=True,
+)
+
+
+# Pendulum's tiny runs also exercise the return-based reward normalisation.
+TINY_PENDULUM = dataclasses.replace(TINY, normalize_reward=True)
+
+
+@functools.cache
+def _tiny(env_name: str = "CartPole-v1"):
+    cfg = TINY_PENDULUM if env_name == "Pendulum-v1" else TINY
+    init, train = ppo.make_ppo(env_name, cfg)
+    return init, train, jax.jit(init), jax.jit(train)
+
+
+# --------------------------------------------------------------------------- units
+def test_gae_bootstraps_truncation_not_termination():
+    # One env, 3 steps: step 0 ordinary, step 1 truncated (bootstrap V = 10 of the
+    # state it reached), step 2 terminated (no bootstrap). gamma 0.5, lambda 1.
+    rewards = jnp.array([[1.0], [1.0], [1.0]])
+    values = jnp.array([[2.0], [3.0], [4.0]])
+    next_values = jnp.array([[3.0], [10.0], [99.0]])
+    terminated = jnp.array([[0.0], [0.0], [1.0]])
+    done = jnp.array([[0.0], [1.0], [1.0]])
+    adv, target = ppo.compute_gae(
+        rewards, values, next_values, terminated, done, 0.5, 1.0
+    )
+    # t=2: 1 - 4 = -3. t=1: 1 + 0.5 * 10 - 3 = 3 (episode ends: no recursion).
+    # t=0: delta 1 + 0.5 * 3 - 2 = 0.5, plus 0.5 * 1 * A_1 = 1.5 -> 2.0.
+    np.testing.assert_allclose(adv[:, 0], [2.0, 3.0, -3.0])
+    np.testing.assert_allclose(target, adv + values)
+
+
+def test_running_stats_match_numpy():
+    rng = np.random.default_rng(0)
+    xs = [rng.normal(3.0, 2.0, size=(n, 3)).astype(np.float32) for n in (5, 40, 7)]
+    stats = ppo.init_stats(3)
+    for x in xs:
+        stats = ppo.update_stats(stats, jnp.asarray(x))
+    allx = np.concatenate(xs)
+    np.testing.assert_allclose(stats.mean, allx.mean(0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(stats.var, allx.var(0), rtol=1e-3)
+    assert float(stats.count) == pytest.approx(52, abs=1e-3)
+
+
+def test_discounted_returns_restart_after_episode_end():
+    r = jnp.ones((4, 1))
+    done = jnp.array([[0.0], [1.0], [0.0], [0.0]])
+    running, rets = ppo.discounted_returns(jnp.zeros(1), r, done, 0.5)
+    np.testing.assert_allclose(rets[:, 0], [1.0, 1.5, 1.0, 1.5])
+    np.testing.assert_allclose(running, [1.5])
+
+
+def test_config_validation_and_defaults():
+    with pytest.raises(ValueError, match="num_minibatches"):
+        ppo.PPOConfig(num_envs=3, num_steps=5, num_minibatches=2)
+    with pytest.raises(ValueError, match="unknown environment"):
+        ppo.default_config("MountainCar-v0")
+    for name in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1"):
+        cfg = ppo.default_config(name)
+        hash(cfg)  # static: usable as a jit static argument
+        assert not ppo.default_config(name, warm_start=True).anneal_lr
+    cfg = ppo.default_config("CartPole-v1", hidden_sizes=[32, 32])
+    assert cfg.hidden_sizes == (32, 32)
+
+
+@pytest.mark.parametrize("shape", [(4, 64), (64, 64), (64, 2), (16, 1)])
+def test_orthogonal_init_matches_flax(shape):
+    key = jax.random.key(3)
+    ours = ppo.orthogonal(np.sqrt(2.0))(key, shape)
+    ref = nn.initializers.orthogonal(np.sqrt(2.0))(key, shape)
+    np.testing.assert_allclose(ours, ref, atol=2e-6)
+
+
+def _primitives(jaxpr) -> set[str]:
+    names = set()
+    for eqn in jaxpr.eqns:
+        names.add(eqn.primitive.name)
+        for sub in jex_core.jaxprs_in_params(eqn.params):
+            names |= _primitives(sub)
+    return names
+
+
+def test_vmapped_init_and_train_call_no_lapack():
+    # jaxlib's batched LAPACK kernels (QR of flax's orthogonal init under vmap) have
+    # deadlocked XLA's 2-thread CPU pool here; the whole run must stay free of them.
+    init, train = _tiny()[:2]
+    keys = jax.random.split(jax.random.key(0), 2)
+    jaxpr = jax.make_jaxpr(jax.vmap(lambda k: train(init(k), None)))(keys)
+    lapack = {"qr", "geqrf", "householder_product", "eigh", "svd", "lu", "cholesky"}
+    assert not (_primitives(jaxpr.jaxpr) & lapack)
+
+
+# --------------------------------------------------------------------------- invariants
+def test_vmap_over_seeds_equals_single_calls():
+    init, train, jinit, jtrain = _tiny()
+    keys = jax.random.split(jax.random.key(0), 4)
+    states, metrics = jax.jit(jax.vmap(train, (0, None)))(jax.vmap(init)(keys), None)
+    for i in range(4):
+        s_i, m_i = jtrain(jinit(keys[i]), None)
+        chex.assert_trees_all_close(
+            jax.tree.map(lambda x, i=i: x[i], (states.params, metrics)),
+            (s_i.params, m_i),
+            rtol=1e-4,
+            atol=1e-5,
+        )
+
+
+def test_same_key_same_numbers_and_keys_matter():
+    _, _, jinit, jtrain = _tiny()
+    a = jtrain(jinit(jax.random.key(7)), None)
+    b = jtrain(jinit(jax.random.key(7)), None)
+    c = jtrain(jinit(jax.random.key(8)), None)
+    chex.assert_trees_all_equal(
+        jax.tree.map(jax.random.key_data, a[0].key),
+        jax.tree.map(jax.random.key_data, b[0].key),
+    )
+    chex.assert_trees_all_equal(a[0].params, b[0].params)
+    chex.assert_trees_all_equal(a[1], b[1])
+    assert not np.allclose(a[1]["total_loss"], c[1]["total_loss"])
+
+
+def test_jit_equals_nojit_where_cheap():
+    # Op-by-op ``disable_jit`` of a whole ``train`` costs ~15 s of per-op compilation
+    # on this CPU; the pure pieces it is made of are compared here (the whole run's
+    # invariants are the vmap and same-key tests).
+    _, _, jinit, _ = _tiny("Pendulum-v1")
+    state = jinit(jax.random.key(3))
+    obs = 3.0 * jax.random.normal(jax.random.key(4), (5, 3))
+    stats = ppo.update_stats(state.obs_norm, obs)
+    pol = ppo.make_policy("Pendulum-v1", TINY_PENDULUM, deterministic=False)
+    pp = ppo.PolicyParams(state.params, stats)
+    r = jnp.arange(12.0).reshape(6, 2)
+    term = jnp.zeros((6, 2)).at[3].set(1.0)
+    done = jnp.zeros((6, 2)).at[3:5].set(1.0)
+
+    def pieces(pp, obs, key):
+        return (
+            pol(pp, obs, key),
+            ppo.update_stats(pp.obs_norm, obs),
+            ppo.compute_gae(r, 0.5 * r, r + 1.0, term, done, 0.9, 0.8),
+            ppo.discounted_returns(jnp.ones(2), r, done, 0.9),
+        )
+
+    out_jit = jax.jit(pieces)(pp, obs, jax.random.key(5))
+    with jax.disable_jit():
+        out_eager = pieces(pp, obs, jax.random.key(5))
+    chex.assert_trees_all_close(out_jit, out_eager, rtol=1e-5, atol=1e-6)
+
+
+def test_warm_start_continues_schedule_and_state():
+    _, _, jinit, jtrain = _tiny()
+    fresh = jinit(jax.random.key(0))
+    s1, m1 = jtrain(fresh, None)
+    s2, m2 = jtrain(s1, None)
+    assert int(s1.update_step) == 2 and int(s2.update_step) == 4
+    # lr 2.5e-4 annealed over 4 updates: 1, 0.75 in the first call, 0.5, 0.25 after.
+    np.testing.assert_allclose(
+        np.concatenate([m1["lr"], m2["lr"]]), 2.5e-4 * np.array([1, 0.75, 0.5, 0.25])
+    )
+    # The second call starts from s1 (not from a re-initialised state): its result
+    # differs from another first call, and the obs statistics kept accumulating.
+    s1_again, _ = jtrain(fresh, None)
+    chex.assert_trees_all_equal(s1_again.params, s1.params)
+    assert not np.allclose(
+        s2.params["params"]["actor_out"]["kernel"],
+        s1.params["params"]["actor_out"]["kernel"],
+    )
+    assert float(s2.obs_norm.count) > float(s1.obs_norm.count) > 1.0
+    assert jtrain._cache_size() == 1  # no recompilation for the warm start
+
+
+def test_injected_reward_replaces_the_true_one():
+    # CartPole-v1's true reward is 1 at every step, so an injected constant 1 must
+    # give the same training as the true reward, and a constant 2 (no reward
+    # normalisation) must not; vmapped over reward parameters in one call.
+    _, _, _, train_true = _tiny()
+    init, train = ppo.make_ppo(
+        "CartPole-v1", TINY, reward_fn=lambda p, obs: jnp.full(obs.shape[:1], p)
+    )
+    states = jax.vmap(init)(jnp.stack([jax.random.key(0)] * 3))
+    s, m = jax.jit(jax.vmap(train))(states, jnp.array([1.0, 2.0, -0.5]))
+    s_true, _ = train_true(init(jax.random.key(0)), None)
+    np.testing.assert_allclose(m["reward"], [[1.0] * 2, [2.0] * 2, [-0.5] * 2])
+    np.testing.assert_allclose(m["true_reward"], 1.0)
+    one = jax.tree.map(lambda x: x[0], s.params)
+    chex.assert_trees_all_close(one, s_true.params, rtol=1e-5, atol=1e-6)
+    # Doubling the reward doubles the value targets (about 4x the value loss) and
+    # changes the parameters; Adam's step sizes alone hide it in any single bias.
+    vl = np.asarray(m["value_loss"]).mean(1)
+    assert vl[1] > 2.5 * vl[0], vl
+    two = jax.tree.map(lambda x: x[1], s.params)
+    diffs = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), one, two)
+    assert max(jax.tree.leaves(diffs)) > 1e-5, diffs
+
+
+def test_reward_sees_raw_pre_step_observations():
+    # x^2 + theta^2 of raw CartPole states is small (resets are uniform(-0.05, 0.05)
+    # and a random policy's episodes are short); on normalised inputs it would be O(1).
+    init, train = ppo.make_ppo(
+        "CartPole-v1",
+        TINY,
+        reward_fn=lambda p, obs: p * (obs[:, 0] ** 2 + obs[:, 2] ** 2),
+    )
+    _, m = jax.jit(train)(init(jax.random.key(0)), jnp.float32(1.0))
+    assert (np.asarray(m["reward"]) < 0.05).all(), m["reward"]
+    assert (np.asarray(m["reward"]) > 0).all()
+
+
+def test_policies_shapes_and_numpy_adapter():
+    _, _, jinit, _ = _tiny()
+    state = jinit(jax.random.key(0))
+    pol = ppo.make_policy("CartPole-v1", TINY)
+    a = jax.jit(pol)(state, jnp.zeros((5, 4)))
+    assert a.shape == (5,) and a.dtype == jnp.int32
+    a2 = pol(state.policy_params, jnp.zeros((5, 4)))
+    np.testing.assert_array_equal(a, a2)
+    with pytest.raises(ValueError, match="needs a key"):
+        ppo.make_policy("CartPole-v1", TINY, deterministic=False)(
+            state, jnp.zeros((1, 4))
+        )
+    npol = ppo.as_numpy_policy("CartPole-v1", TINY, state, deterministic=False, seed=1)
+    eps = gymnasium_adapter.run_episodes("CartPole-v1", npol, 3, seed=0, max_steps=5)
+    assert [len(x) for x in eps.actions] == [5, 5, 5]
+
+    _, _, pinit, _ = _tiny("Pendulum-v1")
+    pstate = pinit(jax.random.key(0))
+    act = ppo.make_policy("Pendulum-v1", TINY_PENDULUM)(pstate, jnp.zeros((5, 3)))
+    assert act.shape == (5, 1) and act.dtype == jnp.float32
+
+
+def test_rollout_fields_and_truncation():
+    _, _, jinit, _ = _tiny("Pendulum-v1")
+    state = jinit(jax.random.key(0))
+    roll = jax.jit(ppo.make_rollout("Pendulum-v1", TINY_PENDULUM, 3, 205))
+    traj = roll(state, jax.random.key(1))
+    assert isinstance(traj, Transition)
+    chex.assert_shape([traj.obs, traj.next_obs], (205, 3, 3))
+    chex.assert_shape(traj.action, (205, 3, 1))
+    chex.assert_shape([traj.reward, traj.done, traj.truncation], (205, 3))
+    np.testing.assert_array_equal(traj.done, 0.0)  # Pendulum never terminates
+    np.testing.assert_array_equal(traj.truncation.sum(0), 1.0)
+    np.testing.assert_array_equal(traj.truncation[199], 1.0)  # the 200-step limit
+    # Within an episode next_obs is the next obs; after the cut a fresh start.
+    np.testing.assert_allclose(traj.next_obs[:199], traj.obs[1:200], atol=1e-6)
+    assert not np.allclose(traj.next_obs[199], traj.obs[200])
+    again = roll(state, jax.random.key(1))
+    chex.assert_trees_all_equal(traj, again)
+
+
+# --------------------------------------------------------------------------- slow
+@pytest.mark.slow
+def test_cartpole_reaches_500_in_gymnasium_three_seeds():
+    name = "CartPole-v1"
+    cfg = ppo.default_config(name)
+    init, train = ppo.make_ppo(name, cfg)
+    keys = jax.random.split(jax.random.key(0), 3)
+    states, _ = jax.jit(jax.vmap(lambda k: train(init(k), None)))(keys)
+    for i in range(3):
+        state = jax.tree.map(lambda x, i=i: x[i], states)
+        returns = gymnasium_adapter.evaluate_policy(
+            name, ppo.as_numpy_policy(name, cfg, state), 100, seed=1000 * i
+        )
+        assert returns.mean() == 500.0, (i, returns.mean(), returns.min())
+
+
+@pytest.mark.slow
+def test_seals_cartpole_expert_in_gymnasium():
+    name = "seals/CartPole-v0"
+    cfg = ppo.default_config(name)
+    init, train = ppo.make_ppo(name, cfg)
+    state, _ = jax.jit(lambda k: train(init(k), None))(jax.random.key(0))
+    returns = gymnasium_adapter.evaluate_policy(
+        name, ppo.as_numpy_policy(name, cfg, state), 100, seed=0
+    )
+    assert returns.mean() >= 495.0, returns.mean()
+
+
+@pytest.mark.slow
+def test_pendulum_expert_in_gymnasium():
+    name = "Pendulum-v1"
+    cfg = ppo.default_config(name)
+    init, train = ppo.make_ppo(name, cfg)
+    state, _ = jax.jit(lambda k: train(init(k), None))(jax.random.key(0))
+    returns = gymnasium_adapter.evaluate_policy(
+        name, ppo.as_numpy_policy(name, cfg, state), 100, seed=0
+    )
+    # Value iteration on a fine grid gives about -137 over random starts; the target
+    # is -150 (rl-zoo's tuned TD3 / SAC reach about -150 to -160).
+    assert returns.mean() >= -150.0, returns.mean()
+
+
+def _x_reward(p, obs):
+    """``p[0] + p[1] * x``: a constant, or a bonus for the cart's side of the track."""
+    return p[0] + p[1] * obs[:, 0]
+
+
+@functools.cache
+def _x_runs():
+    cfg = ppo.default_config("CartPole-v1", num_updates=100, anneal_lr=False)
+    init, train = ppo.make_ppo("CartPole-v1", cfg, reward_fn=_x_reward)
+    params = jnp.array([[2.0, 0.0], [1.0, 1.0], [1.0, -1.0]])
+    states = jax.vmap(init)(jax.random.split(jax.random.key(1), 3))
+    vtrain = jax.jit(jax.vmap(train))
+    s1, m1 = vtrain(states, params)
+    s2, m2 = vtrain(s1, params)  # warm start
+    return cfg, s1, m1, s2, m2
+
+
+def _mean_return(m, sl):
+    er, n = np.asarray(m["episode_return"][:, sl]), np.asarray(m["episodes"][:, sl])
+    return (er * n).sum(1) / np.maximum(n.sum(1), 1)
+
+
+@pytest.mark.slow
+def test_warm_start_keeps_learning():
+    _, _, m1, s2, m2 = _x_runs()
+    assert (np.asarray(s2.update_step) == 200).all()
+    np.testing.assert_allclose(m2["reward"][0], 2.0)  # the injected constant
+    early = _mean_return(m1, slice(0, 5))[0]
+    late = _mean_return(m2, slice(-5, None))[0]
+    # True return from ~25 (random) to near 500; the second call carried on.
+    assert late > max(4 * early, 300), (early, late)
+
+
+@pytest.mark.slow
+def test_injected_reward_steers_the_policy():
+    cfg, _, _, s2, _ = _x_runs()
+    roll = jax.jit(jax.vmap(ppo.make_rollout("CartPole-v1", cfg, 16, 200), (0, None)))
+    traj = roll(s2, jax.random.key(5))
+    mean_x = np.asarray(traj.obs[..., 0].mean((1, 2)))
+    assert mean_x[1] > 0.3 and mean_x[2] < -0.3, mean_x

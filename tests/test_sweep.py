@@ -1,0 +1,115 @@
+"""Sweeps: one vmapped step over stacked configurations, sharded over devices."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from envs.gymnasium_adapter import run_episodes
+from jaxirl import demos, sweep, train
+
+SETTINGS = dict(epochs=2, ppo_updates=3, eval_episodes=2, baseline=False)
+
+
+def _pd_policy(obs):
+    return (obs[:, 2] + 0.5 * obs[:, 3] + 0.01 * obs[:, 1] > 0).astype(np.int32)
+
+
+@pytest.fixture(scope="module")
+def demo_file(tmp_path_factory):
+    eps = run_episodes("CartPole-v1", _pd_policy, 6, seed=0, max_steps=100)
+    d = demos.from_episodes(
+        eps, {"environment": "CartPole-v1", "seed": 0, "expert_mean_return": 100.0,
+              "expert_std_return": 0.0}
+    )
+    path = tmp_path_factory.mktemp("demos") / "cartpole.npz"
+    demos.save_demos(path, d)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def small_sweep(demo_file, tmp_path_factory):
+    rc = train.RunConfig(demos=demo_file, out="unused", **SETTINGS).resolved()
+    out = tmp_path_factory.mktemp("sweep")
+    cfg = sweep.SweepConfig(run=rc, ks=(2, 3), width_methods=("cluster", "learned"),
+                            seeds=2, out=str(out))
+    return cfg, sweep.run_sweep(cfg, progress=False)
+
+
+def test_sweep_outputs_and_table(small_sweep):
+    cfg, res = small_sweep
+    assert len(res["rows"]) == 4
+    for f in ("table.md", "table.csv", "table_i.json", "gaps.png", "config.json"):
+        assert os.path.exists(os.path.join(cfg.out, f)), f
+    assert res["metrics"]["gap"].shape == (2, 8)  # epochs x (2 methods * 2 K * 2 seeds)
+    t = res["table_i"]
+    assert t["best_k"] in (2, 3) and 0 < t["silhouette"] <= 1
+
+
+def test_configuration_equals_single_run(small_sweep, demo_file, tmp_path):
+    # Configuration (learned, K=3, seed 1) of the sweep against `jaxirl.train` alone.
+    cfg, res = small_sweep
+    i = sweep.configurations(cfg).index(("learned", 3, 1))
+    out = tmp_path / "single"
+    args = ["--demos", demo_file, "--out", str(out), "--k", "3", "--seed", "1",
+            "--width-method", "learned", "--epochs", "2", "--ppo-updates", "3",
+            "--eval-episodes", "2", "--no-baseline", "--no-controls", "--quiet"]
+    assert train.main(args) == 0
+    single = [json.loads(x) for x in open(out / "metrics.jsonl")]
+    for e, row in enumerate(single):
+        for k in ("gap", "loss", "rollout_return"):
+            np.testing.assert_allclose(res["metrics"][k][e, i], row[k], rtol=2e-3,
+                                       atol=1e-5, err_msg=k)
+        np.testing.assert_allclose(res["metrics"]["weights"][e, i][:3], row["weights"],
+                                   rtol=2e-3, atol=1e-6)
+
+
+def test_chunked_sweep_equals_whole(small_sweep):
+    import jax
+
+    cfg, res = small_sweep
+    from jaxirl import widths
+
+    rc = cfg.run
+    demo = train.load_or_make_demos(rc)
+    expert = demos.expert_states(demo)
+    machine, _, _ = train.make_machine(rc)
+    vstep = jax.jit(jax.vmap(machine.step, (0, None)))
+    confs = sweep.configurations(cfg)
+    states = sweep._stack([
+        machine.init(jax.random.key(s), widths.init_rbf(expert, k, m, s, k_max=3),
+                     train.run_hparams(rc, m == "learned"))
+        for m, k, s in confs
+    ])
+    _, chunked = sweep.run_stacked(vstep, states, expert, rc.epochs, chunk_size=3)
+    np.testing.assert_allclose(chunked["gap"], res["metrics"]["gap"], rtol=2e-3, atol=1e-6)
+
+
+@pytest.mark.skip(
+    reason="with --xla_force_host_platform_device_count=4 on 2 cores the sharded sweep "
+    "did not finish within 15 minutes here (a hang like the one envs._xla_flags works "
+    "around, or just 4 virtual devices on 2 cores); left open"
+)
+def test_four_cpu_devices_give_the_same_numbers(small_sweep, demo_file, tmp_path):
+    cfg, res = small_sweep
+    code = (
+        "import json, sys, numpy as np\n"
+        "import jax, jaxirl\n"
+        "from jaxirl import sweep, train\n"
+        "assert len(jax.devices()) == 4, jax.devices()\n"
+        f"rc = train.RunConfig(demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
+        f"cfg = sweep.SweepConfig(run=rc, ks=(2, 3), width_methods=('cluster', 'learned'),"
+        f" seeds=2, out={str(tmp_path)!r})\n"
+        "r = sweep.run_sweep(cfg, progress=False)\n"
+        "print(json.dumps(r['metrics']['gap'].tolist()))\n"
+    )
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    gaps = np.asarray(json.loads(proc.stdout.strip().splitlines()[-1]))
+    np.testing.assert_allclose(gaps, res["metrics"]["gap"], rtol=2e-3, atol=1e-6)

@@ -1,0 +1,150 @@
+"""``python -m jaxirl.train``: the default run end to end, resume, and bad inputs."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from envs.gymnasium_adapter import run_episodes
+from jaxirl import checkpoint, demos, train
+
+RUN_FILES = [
+    "config.json", "bandit.json", "metrics.jsonl", "checkpoint.msgpack", "reward.msgpack",
+    "reward.json", "table_row.json", "gap.png", "widths.png", "reward_progression.png",
+    "expert_vs_learned.png",
+]
+
+
+def _pd_policy(obs):
+    # A hand-made CartPole controller (push toward where the pole is falling): keeps the
+    # pole up for 200+ steps, and makes test demonstrations without training an expert.
+    return (obs[:, 2] + 0.5 * obs[:, 3] + 0.01 * obs[:, 1] > 0).astype(np.int32)
+
+
+@pytest.fixture(scope="module")
+def demo_file(tmp_path_factory):
+    eps = run_episodes("CartPole-v1", _pd_policy, 6, seed=0, max_steps=100)
+    d = demos.from_episodes(
+        eps,
+        {"environment": "CartPole-v1", "seed": 0, "expert_mean_return": 100.0,
+         "expert_std_return": 0.0},
+    )
+    path = tmp_path_factory.mktemp("demos") / "cartpole.npz"
+    demos.save_demos(path, d)
+    return str(path)
+
+
+SMALL = ["--k", "2", "--epochs", "3", "--ppo-updates", "4", "--eval-episodes", "3",
+         "--no-controls", "--no-baseline", "--quiet"]
+
+
+def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, capsys):
+    full = tmp_path / "full"
+    assert train.main(["--demos", demo_file, "--out", str(full), *SMALL]) == 0
+
+    part = tmp_path / "part"
+    real_save = checkpoint.save
+    calls = []
+
+    def interrupt_after_first_epoch(path, tree):
+        real_save(path, tree)
+        calls.append(path)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(checkpoint, "save", interrupt_after_first_epoch)
+    assert train.main(["--demos", demo_file, "--out", str(part), *SMALL]) == 130
+    assert "--resume" in capsys.readouterr().err
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    assert len(open(part / "metrics.jsonl").readlines()) == 1
+    assert train.main(["--resume", str(part), "--quiet"]) == 0
+
+    a = [json.loads(x) for x in open(full / "metrics.jsonl")]
+    b = [json.loads(x) for x in open(part / "metrics.jsonl")]
+    assert len(a) == len(b) == 3
+    for ra, rb in zip(a, b):
+        for k in ra:
+            np.testing.assert_allclose(ra[k], rb[k], rtol=1e-6, err_msg=k)
+    ta, tb = (json.load(open(d / "table_row.json")) for d in (full, part))
+    assert ta["returns"] == tb["returns"] and ta["final_gap"] == tb["final_gap"]
+    # The saved reward loads as a pure function of raw observations.
+    f = train_reward = __import__("jaxirl").load_reward(full)
+    obs = np.zeros((5, 4), np.float32)
+    assert f(obs).shape == (5,) and np.isfinite(np.asarray(train_reward(obs))).all()
+
+
+def test_existing_run_dir_is_not_overwritten(demo_file, tmp_path, capsys):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    assert train.main(["--demos", demo_file, "--out", str(out), *SMALL]) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+    assert os.listdir(out) == ["keep.txt"]
+
+
+def _bad_pendulum_demos(tmp_path):
+    eps = run_episodes(
+        "Pendulum-v1", lambda o: np.zeros((len(o), 1), np.float32), 2, max_steps=20
+    )
+    # Pendulum states ([cos, sin, thdot]) in a file that claims to be CartPole's.
+    d = demos.from_episodes(eps, {"environment": "CartPole-v1", "seed": 0})
+    p = tmp_path / "pendulum.npz"
+    demos.save_demos(p, d)
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    "case,message",
+    [
+        ("dim", "observation"),
+        ("method", "unknown width method 'wide'; valid methods: fixed, density"),
+        ("k", "K"),
+        ("missing", "no-such-file.npz"),
+        ("env", "unknown environment 'Acrobot-v1'"),
+    ],
+)
+def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, tmp_path):
+    out = tmp_path / "run"
+    args = ["--demos", demo_file, "--out", str(out), *SMALL]
+    if case == "dim":
+        args[1] = _bad_pendulum_demos(tmp_path)
+    elif case == "method":
+        args += ["--width-method", "wide"]
+    elif case == "k":
+        args += ["--k", "1"]
+    elif case == "missing":
+        args[1] = str(tmp_path / "no-such-file.npz")
+    elif case == "env":
+        args += ["--env", "Acrobot-v1"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxirl.train", *args], capture_output=True, text=True
+    )
+    assert proc.returncode == 2, proc.stderr
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), proc.stderr
+    assert message in err[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_default_cartpole_command_end_to_end(tmp_path):
+    # The README's main command, with its own expert cache: exits 0, writes every file,
+    # and the IRL policy earns the expert's return in gymnasium.
+    out = tmp_path / "run"
+    env = dict(os.environ, JAXIRL_CACHE=str(tmp_path / "cache"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxirl.train", "--out", str(out), "--quiet"],
+        capture_output=True, text=True, env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for f in RUN_FILES:
+        assert (out / f).exists(), f
+    row = json.load(open(out / "table_row.json"))
+    assert row["returns"]["irl_policy"]["mean"] >= 475
+    assert row["returns"]["learned_reward_policy"]["mean"] >= 475
+    assert row["k"] in (2, 3) and row["k_source"] == "bandit"
+    assert "fresh PPO on learned reward" in proc.stdout
