@@ -181,15 +181,7 @@ def make_machine(cfg: RunConfig):
 
     from jaxirl import config, irl, ppo
 
-    # The learned reward's scale is arbitrary (weights of ~lr * gap): normalise PPO's
-    # returns instead of using the true reward's fixed scale.
-    ppo_cfg = ppo.default_config(
-        cfg.env,
-        warm_start=True,
-        num_updates=cfg.ppo_updates,
-        normalize_reward=True,
-        reward_scale=1.0,
-    )
+    ppo_cfg = ppo.default_config(cfg.env, warm_start=True, num_updates=cfg.ppo_updates)
     static = config.StaticConfig(
         env_name=cfg.env, ppo=ppo_cfg, rollout_envs=32, rollout_steps=int(cfg.expert_steps)
     )
