@@ -27,13 +27,15 @@ directory, then ``os.replace``).
 
 from __future__ import annotations
 
+import io
 import json
 import os
-import tempfile
 import zipfile
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from jaxirl.checkpoint import atomic_write_bytes
 
 FORMAT_VERSION = 1
 ARRAY_FIELDS = (
@@ -387,21 +389,10 @@ def save_demos(path: str | os.PathLike, demos: Demonstrations) -> None:
         ) from err
     arrays = {f: np.ascontiguousarray(getattr(demos, f)) for f in ARRAY_FIELDS}
     arrays["metadata"] = np.array(meta_json)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def load_demos(path: str | os.PathLike, env_name: str | None = None) -> Demonstrations:

@@ -8,26 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from envs.gymnasium_adapter import run_episodes
 from jaxirl import demos, sweep, train
 
 SETTINGS = dict(epochs=2, ppo_updates=3, eval_episodes=2, baseline=False)
-
-
-def _pd_policy(obs):
-    return (obs[:, 2] + 0.5 * obs[:, 3] + 0.01 * obs[:, 1] > 0).astype(np.int32)
-
-
-@pytest.fixture(scope="module")
-def demo_file(tmp_path_factory):
-    eps = run_episodes("CartPole-v1", _pd_policy, 6, seed=0, max_steps=100)
-    d = demos.from_episodes(
-        eps, {"environment": "CartPole-v1", "seed": 0, "expert_mean_return": 100.0,
-              "expert_std_return": 0.0}
-    )
-    path = tmp_path_factory.mktemp("demos") / "cartpole.npz"
-    demos.save_demos(path, d)
-    return str(path)
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+import jaxirl
 from envs.gymnasium_adapter import run_episodes
 from jaxirl import checkpoint, demos, train
 
@@ -16,25 +17,6 @@ RUN_FILES = [
     "reward.json", "table_row.json", "gap.png", "widths.png", "reward_progression.png",
     "expert_vs_learned.png",
 ]
-
-
-def _pd_policy(obs):
-    # A hand-made CartPole controller (push toward where the pole is falling): keeps the
-    # pole up for 200+ steps, and makes test demonstrations without training an expert.
-    return (obs[:, 2] + 0.5 * obs[:, 3] + 0.01 * obs[:, 1] > 0).astype(np.int32)
-
-
-@pytest.fixture(scope="module")
-def demo_file(tmp_path_factory):
-    eps = run_episodes("CartPole-v1", _pd_policy, 6, seed=0, max_steps=100)
-    d = demos.from_episodes(
-        eps,
-        {"environment": "CartPole-v1", "seed": 0, "expert_mean_return": 100.0,
-         "expert_std_return": 0.0},
-    )
-    path = tmp_path_factory.mktemp("demos") / "cartpole.npz"
-    demos.save_demos(path, d)
-    return str(path)
 
 
 SMALL = ["--k", "2", "--epochs", "3", "--ppo-updates", "4", "--eval-episodes", "3",
@@ -71,9 +53,9 @@ def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, caps
     ta, tb = (json.load(open(d / "table_row.json")) for d in (full, part))
     assert ta["returns"] == tb["returns"] and ta["final_gap"] == tb["final_gap"]
     # The saved reward loads as a pure function of raw observations.
-    f = train_reward = __import__("jaxirl").load_reward(full)
+    f = jaxirl.load_reward(full)
     obs = np.zeros((5, 4), np.float32)
-    assert f(obs).shape == (5,) and np.isfinite(np.asarray(train_reward(obs))).all()
+    assert f(obs).shape == (5,) and np.isfinite(np.asarray(f(obs))).all()
 
 
 def test_existing_run_dir_is_not_overwritten(demo_file, tmp_path, capsys):
