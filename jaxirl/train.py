@@ -61,7 +61,7 @@ class RunConfig:
     width_method: str = "learned"
     epochs: int | None = None
     ppo_updates: int | None = None
-    lr: float = 0.01
+    lr: float = 1.0
     lr_decay: float = 1.0
     l2: float = 0.0
     width_lr: float = 0.05
@@ -525,7 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
       help="kernel widths: fixed, density, cluster, covariance, learned")
     a("--epochs", type=int, help="IRL epochs (CartPole 5, Pendulum 15)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started)")
-    a("--lr", type=float, default=0.01, help="step size of the reward weights")
+    a("--lr", type=float, default=1.0,
+      help="step size of the reward weights (the report's 0.01 leaves the reward too "
+      "weak for PPO on seals/CartPole-v0 here: see README)")
     a("--lr-decay", type=float, default=1.0, help="per-epoch decay of --lr")
     a("--l2", type=float, default=0.0, help="L2 penalty on the reward weights")
     a("--width-lr", type=float, default=0.05, help="Adam step of the learned log widths")
