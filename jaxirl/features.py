@@ -39,7 +39,6 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.linalg import solve_triangular
 
 __all__ = [
     "DIFF_MAX",
@@ -110,6 +109,25 @@ def standardise(std: Standardiser, x: jax.Array) -> jax.Array:
     return (x - std.mean) / std.std
 
 
+def forward_substitution(lower: jax.Array, b: jax.Array) -> jax.Array:
+    """Solves ``lower @ y = b`` for a lower-triangular ``[d, d]`` matrix, ``b [d]``.
+
+    Written out row by row (d is the small state dimension) instead of
+    ``jax.scipy.linalg.solve_triangular``: batched over thousands of states that lowers
+    to XLA:CPU's batched triangular-solve kernel, and the Pendulum IRL epoch (40,000
+    expert states) hung inside a computation using it on this 2-core machine, as the
+    batched QR kernel did (see ``envs/_xla_flags.py``).
+    """
+    d = b.shape[-1]
+    ys = []
+    for i in range(d):
+        acc = b[i]
+        for j in range(i):
+            acc = acc - lower[i, j] * ys[j]
+        ys.append(acc / lower[i, i])
+    return jnp.stack(ys)
+
+
 def chol_factor(log_chol: jax.Array) -> jax.Array:
     """Lower-triangular factor ``L`` from its unconstrained parametrisation.
 
@@ -163,7 +181,7 @@ def rbf_features(
     lw = jnp.clip(lw, LOG_SCALE_MIN, LOG_SCALE_MAX)
     chol = chol_factor(lc)  # [K_max, d, d]
     diff = jnp.clip(z[None, :] - c, -DIFF_MAX, DIFF_MAX)  # [K_max, d]
-    y = jax.vmap(lambda lo, v: solve_triangular(lo, v, lower=True))(chol, diff)
+    y = jax.vmap(forward_substitution)(chol, diff)
     y = y * jnp.exp(-lw)[:, None]
     q = jnp.minimum(jnp.sum(y * y, axis=-1), Q_MAX)  # [K_max]
     phi = jnp.exp(-0.5 * q)
