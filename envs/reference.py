@@ -116,3 +116,38 @@ def sample_actions(name: str, rng: np.random.Generator, n: int) -> np.ndarray:
     if name == "Pendulum-v1":
         return rng.uniform(-2, 2, (n, 1)).astype(np.float32)
     return rng.integers(0, 2, n).astype(np.int32)
+
+
+def random_transitions(
+    name: str, num_envs: int = 16, num_steps: int = 128, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Transitions of a uniform random policy from fresh resets (EPIC's coverage).
+
+    Expert transitions alone do not cover the states where rewards differ: in
+    seals/CartPole-v0 the true reward is 1 on every expert state. A random policy
+    falls over, so its transitions hold the states the expert avoids.
+
+    Returns:
+      ``(obs, actions, next_obs)`` numpy arrays of ``num_envs * num_steps`` rows
+      (``next_obs`` is the true successor, before any auto-reset).
+    """
+    import jax
+
+    import envs
+
+    rng = np.random.default_rng(seed)
+    acts = sample_actions(name, rng, num_envs * num_steps)
+    acts = acts.reshape((num_steps, num_envs) + acts.shape[1:])
+    env = envs.make_training_env(name, num_envs)
+
+    def step(state, a):
+        nxt = env.step(state, a)
+        return nxt, (state.obs, nxt.info["final_obs"])
+
+    @jax.jit
+    def run(key, acts):
+        return jax.lax.scan(step, env.reset(key), acts)[1]
+
+    obs, nxt = run(jax.random.key(seed), jnp.asarray(acts))
+    flat = lambda x: np.asarray(x).reshape((-1,) + x.shape[2:])  # noqa: E731
+    return flat(obs), flat(jnp.asarray(acts)), flat(nxt)

@@ -2,7 +2,9 @@
 
 Host-side glue around pure functions: Pearson correlation of the learned and the true
 state reward on expert states and on a uniform grid, and the EPIC distance
-(``jaxirl.epic``) on the demonstrations' transitions; returns of JAX policies in the
+(``jaxirl.epic``) on the demonstrations' transitions together with a random policy's
+(``envs.reference.random_transitions``: the expert alone never visits the states where
+seals/CartPole-v0's true reward differs); returns of JAX policies in the
 gymnasium originals come from ``envs.gymnasium_adapter``.
 """
 
@@ -40,7 +42,8 @@ def reward_agreement(
       params: learned reward parameters (a state-only reward ``R(s)``).
       expert_obs: ``[N, d]`` expert states.
       transitions: ``(obs [M, d], actions [M, ...], next_obs [M, d])`` from the
-        demonstrations for EPIC; None skips EPIC.
+        demonstrations for EPIC, which runs on them and on as many random-policy
+        transitions (also its state coverage); None skips EPIC.
       gamma: EPIC's discount.
       seed: seed of the subsamples and of the coverage actions.
       max_transitions: subsample size for EPIC (its cost is quadratic).
@@ -62,10 +65,14 @@ def reward_agreement(
         "epic": None,
     }
     if transitions is not None:
-        obs, act, nxt = transitions
-        idx = rng.choice(len(obs), min(len(obs), max_transitions), replace=False)
-        obs, act, nxt = (jnp.asarray(a[idx]) for a in (obs, act, nxt))
-        cov = jnp.asarray(expert_obs[rng.choice(len(expert_obs), 512)])
+        half = max_transitions // 2
+        rand = ref.random_transitions(env_name, 16, -(-half // 16), seed=seed)
+        parts = []
+        for t in (transitions, rand):
+            idx = rng.choice(len(t[0]), min(len(t[0]), half), replace=False)
+            parts.append([np.asarray(a)[idx] for a in t])
+        obs, act, nxt = (jnp.asarray(np.concatenate(z)) for z in zip(*parts))
+        cov = obs[rng.choice(len(obs), 512)]
         cov_a = jnp.asarray(ref.sample_actions(env_name, rng, 512))
 
         def learned(s, a, s2):

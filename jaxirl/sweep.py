@@ -163,7 +163,9 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
     k_max = max(cfg.ks)
     states = []
     for method, k, seed in confs:
-        params = widths.init_rbf(expert_obs, k, method, seed, k_max=k_max)
+        params = widths.init_rbf(
+            expert_obs, k, method, seed, k_max=k_max, coverage=cfg.run.coverage
+        )
         hp = train_mod.run_hparams(rc, method == "learned")
         states.append(machine.init(jax.random.key(seed), params, hp))
     stacked = _stack(states)
@@ -322,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--seeds", type=int, default=3)
     a("--epochs", type=int, help="IRL epochs (env default)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (env default)")
+    a("--lr", type=float, default=1.0, help="step size of the reward weights")
+    a("--coverage", type=float, default=0.5,
+      help="width floor as a fraction of the nearest-centre distance (0: raw methods)")
     a("--eval-episodes", type=int, default=100)
     a("--chunk-size", type=int, help="configurations per vmapped call (bounds memory)")
     a("--no-baseline", dest="baseline", action="store_false")
@@ -341,6 +346,7 @@ def main(argv=None) -> int:
         rc = train_mod.RunConfig(
             env=args.env, demos=args.demos, epochs=args.epochs, ppo_updates=args.ppo_updates,
             eval_episodes=args.eval_episodes, baseline=args.baseline, seed=args.seed,
+            lr=args.lr, coverage=args.coverage,
             cache_dir=args.cache_dir, out="unused",
         ).resolved()
         try:

@@ -59,6 +59,7 @@ class RunConfig:
     k_candidates: tuple[int, ...] | None = None
     bandit_trials: int | None = None
     width_method: str = "learned"
+    coverage: float = 0.5
     epochs: int | None = None
     ppo_updates: int | None = None
     lr: float = 1.0
@@ -158,6 +159,8 @@ def _validate(cfg: RunConfig, expert_obs: np.ndarray) -> None:
     else:
         for k in checks.check_candidates(cfg.k_candidates):
             checks.check_k(k, n)
+    if not 0.0 <= cfg.coverage < float("inf"):
+        raise UserError(f"--coverage must be a finite number >= 0, got {cfg.coverage}")
     for name in ("epochs", "ppo_updates", "eval_episodes", "bandit_trials"):
         if int(getattr(cfg, name)) < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1")
@@ -279,7 +282,9 @@ class Run:
         from jaxirl import checkpoint, widths
 
         cfg = self.cfg
-        init = widths.init_rbf_info(self.expert_obs, self.k, cfg.width_method, cfg.seed)
+        init = widths.init_rbf_info(
+            self.expert_obs, self.k, cfg.width_method, cfg.seed, coverage=cfg.coverage
+        )
         self.rbf_init = init
         self.machine, self.step, self.static = make_machine(cfg)
         learn = cfg.width_method == "learned"
@@ -523,6 +528,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--bandit-trials", type=int, help="bandit pulls (CartPole 5, Pendulum 20)")
     a("--width-method", default="learned",
       help="kernel widths: fixed, density, cluster, covariance, learned")
+    a("--coverage", type=float, default=0.5,
+      help="kernel widths are at least this fraction of the distance to the nearest "
+      "other centre (0: the raw width methods; see jaxirl.widths)")
     a("--epochs", type=int, help="IRL epochs (CartPole 5, Pendulum 15)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started)")
     a("--lr", type=float, default=1.0,

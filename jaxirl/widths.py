@@ -35,6 +35,16 @@ A degenerate width (a singleton or all-duplicate cluster, zero kNN radius) falls
 back to the median heuristic ``h``; every width is floored at ``MIN_WIDTH`` and
 its log clamped to ``[LOG_SCALE_MIN, LOG_SCALE_MAX]``.
 
+Coverage floor (``coverage``, default ``COVERAGE = 0.5``): after its method, each
+kernel's width is raised to at least ``coverage * r_i``, ``r_i`` the distance from
+``c_i`` to the nearest other centre (the nearest-neighbour rule of Moody & Darken,
+1989); ``fixed`` takes the median of those floors, ``covariance`` floors the
+eigenvalues of ``Sigma_i`` at ``floor_i^2``. Without it an expert that rests in one
+state ruins every method: on Pendulum-v1 most expert states sit at the balanced
+point, so the median heuristic is 0.01 and the upright cluster's width 0.04
+standardised units, a needle of a reward that a fresh PPO never finds (mean return
+-1630 against -151 with the floor). ``coverage=0`` gives the raw definitions above.
+
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
 labels, the intrinsic dimension and the unpadded widths for reports.
@@ -64,12 +74,14 @@ from jaxirl.features import (
 from jaxirl.reward import PolyParams, RBFParams
 
 __all__ = [
+    "COVERAGE",
     "DENSITY_KNN",
     "MEDIAN_SUBSAMPLE",
     "MIN_WIDTH",
     "SKLEARN_THREADS",
     "WIDTH_METHODS",
     "RBFInit",
+    "coverage_floors",
     "estimate_intrinsic_dim",
     "init_poly",
     "init_rbf",
@@ -86,6 +98,7 @@ WIDTH_METHODS: tuple[str, ...] = (
     "learned",
 )
 MIN_WIDTH: float = 1e-3
+COVERAGE: float = 0.5
 MEDIAN_SUBSAMPLE: int = 1000
 DENSITY_KNN: int = 10
 _TWONN_SUBSAMPLE: int = 5000
@@ -240,6 +253,19 @@ def _cluster_widths(
     return sigma, counts
 
 
+def coverage_floors(centres: np.ndarray, coverage: float) -> np.ndarray:
+    """``[K]`` floors ``coverage * (distance from c_i to the nearest other centre)``."""
+    dist = pairwise_distances(centres)
+    np.fill_diagonal(dist, np.inf)
+    return coverage * dist.min(axis=1)
+
+
+def _floor_covariance(cov: np.ndarray, floor: float) -> np.ndarray:
+    """``cov`` with its eigenvalues raised to at least ``floor**2`` (host numpy)."""
+    lam, vec = np.linalg.eigh(cov)
+    return (vec * np.maximum(lam, floor**2)) @ vec.T
+
+
 def _log_widths(sigma: np.ndarray) -> np.ndarray:
     return np.clip(np.log(np.maximum(sigma, MIN_WIDTH)), LOG_SCALE_MIN, LOG_SCALE_MAX)
 
@@ -255,6 +281,7 @@ def init_rbf_info(
     standardiser: Standardiser | None = None,
     n_init: int = 10,
     cov_eps: float = 1e-4,
+    coverage: float = COVERAGE,
 ) -> RBFInit:
     """Initialise an RBF reward and return it with its KMeans metadata.
 
@@ -269,6 +296,8 @@ def init_rbf_info(
         standardiser: expert standardiser; fitted on ``states`` when ``None``.
         n_init: KMeans restarts.
         cov_eps: ridge added to cluster covariances (standardised units).
+        coverage: every width is at least ``coverage`` times the distance from its
+            centre to the nearest other one (module docstring); 0 disables.
 
     Returns:
         :class:`RBFInit`; ``params`` holds jnp arrays of the default float dtype,
@@ -291,6 +320,8 @@ def init_rbf_info(
         raise ValueError(
             f"intrinsic_dim must be an int in [1, {big_d}]; got {intrinsic_dim!r}"
         )
+    if not (isinstance(coverage, (int, float)) and 0.0 <= coverage < np.inf):
+        raise ValueError(f"coverage must be a finite number >= 0; got {coverage!r}")
     if standardiser is None:
         standardiser = fit_standardiser(x)
     mean = np.asarray(standardiser.mean, dtype=np.float64)
@@ -307,17 +338,19 @@ def init_rbf_info(
     centres, labels = kmeans_fit(z, k, seed, n_init=n_init)
     h = median_heuristic(z, seed=seed)
     sigma_cluster, counts = _cluster_widths(z, centres, labels, h)
+    floors = coverage_floors(centres, coverage)
+    sigma_cluster = np.maximum(sigma_cluster, floors)
 
     log_chol = np.zeros((k, big_d, big_d))
     dim_used, dim_source = intrinsic_dim, None
     if width_method == "fixed":
-        sigma = np.full(k, h)
+        sigma = np.full(k, max(h, float(np.median(floors))))
     elif width_method == "density":
         if intrinsic_dim is None:
             dim_used, dim_source = estimate_intrinsic_dim(z, seed=seed), "twonn"
         else:
             dim_used, dim_source = int(intrinsic_dim), "given"
-        sigma = _density_widths(z, centres, dim_used, h)
+        sigma = np.maximum(_density_widths(z, centres, dim_used, h), floors)
     elif width_method in ("cluster", "learned"):
         sigma = sigma_cluster
     else:  # covariance
@@ -327,6 +360,7 @@ def init_rbf_info(
             if members.shape[0] < big_d + 1:
                 continue  # fallback: isotropic cluster width
             cov = np.atleast_2d(np.cov(members, rowvar=False)) + cov_eps * np.eye(big_d)
+            cov = _floor_covariance(cov, floors[i])
             chol = np.linalg.cholesky(cov)
             log_chol[i] = np.tril(chol, -1) + np.diag(np.log(np.diag(chol)))
             sigma[i] = 1.0  # log_widths 0: the shape lives in log_chol
@@ -374,6 +408,7 @@ def init_rbf(
     standardiser: Standardiser | None = None,
     n_init: int = 10,
     cov_eps: float = 1e-4,
+    coverage: float = COVERAGE,
 ) -> RBFParams:
     """Initial RBF reward parameters; see :func:`init_rbf_info` for arguments.
 
@@ -391,6 +426,7 @@ def init_rbf(
         standardiser=standardiser,
         n_init=n_init,
         cov_eps=cov_eps,
+        coverage=coverage,
     ).params
 
 

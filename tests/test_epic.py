@@ -82,3 +82,26 @@ def test_pearson_of_a_constant_is_nan_even_after_float_rounding():
     y = jnp.linspace(0, 1, 6561)
     assert np.isnan(float(pearson(ones, y)))
     np.testing.assert_allclose(float(pearson(y, 2 * y + 1)), 1.0, atol=1e-6)
+
+
+def test_epic_is_defined_on_seals_thanks_to_random_coverage(demo_file):
+    """seals' true reward is 1 on every expert state; the random policy's falls give
+    EPIC states where it is 0, so a reward that tells upright from fallen is close."""
+    from jaxirl import demos, widths
+    from jaxirl.evaluation import reward_agreement
+    from jaxirl.train import _transitions
+
+    obs, _, nxt = ref.random_transitions("seals/CartPole-v0", 8, 64, seed=0)
+    r = np.asarray(ref.true_reward("seals/CartPole-v0", obs, None, nxt))
+    assert 0.0 < r.mean() < 1.0  # both upright and fallen states
+    demo = demos.load_demos(demo_file)
+    x = demos.expert_states(demo).astype(np.float32)
+    params = widths.init_rbf(x, 3, "cluster", seed=0)
+    upright = params._replace(weights=jnp.ones(3))  # high near the expert's states
+    agree = reward_agreement("seals/CartPole-v0", upright, x, _transitions(demo))
+    assert agree["corr_expert"] is None  # constant true reward there
+    anti = reward_agreement(
+        "seals/CartPole-v0", upright._replace(weights=-jnp.ones(3)), x, _transitions(demo)
+    )
+    assert agree["epic"] is not None and anti["epic"] is not None
+    assert agree["epic"] < 0.6 < anti["epic"]

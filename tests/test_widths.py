@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
 from jaxirl.checks import check_candidates, check_k, check_states
 from jaxirl.features import chol_factor, poly_dim
-from jaxirl.reward import PolyParams, RBFParams, rbf_widths
+from jaxirl.reward import PolyParams, RBFParams, features, rbf_widths
 from jaxirl.widths import (
+    COVERAGE,
     WIDTH_METHODS,
+    coverage_floors,
     estimate_intrinsic_dim,
     init_poly,
     init_rbf,
@@ -31,7 +34,7 @@ def axis_blobs(d: int, n: int, sigma: float, a: float, seed: int) -> np.ndarray:
 def test_cluster_widths_match_median_distance(d: int) -> None:
     sigma, a = 1.0, 10.0
     x = axis_blobs(d, n=600, sigma=sigma, a=a, seed=d)
-    info = init_rbf_info(x, 2 * d, "cluster", seed=0)
+    info = init_rbf_info(x, 2 * d, "cluster", seed=0, coverage=0.0)
     std = np.asarray(info.params.standardiser.std)
     # Equal per-dim std (design of axis_blobs): sqrt(a^2/d + sigma^2).
     np.testing.assert_allclose(std, np.sqrt(a**2 / d + sigma**2), rtol=0.1)
@@ -54,7 +57,7 @@ def test_covariance_recovers_anisotropic_covariance() -> None:
     blob = rng.multivariate_normal([0.0, 0.0], cov, size=2000)
     others = [m + 0.7 * rng.normal(size=(300, 2)) for m in ([20.0, 0.0], [0.0, 20.0])]
     x = np.concatenate([blob, *others])
-    info = init_rbf_info(x, 3, "covariance", seed=1)
+    info = init_rbf_info(x, 3, "covariance", seed=1, coverage=0.0)
     p = info.params
     std = np.asarray(p.standardiser.std)
     mean = np.asarray(p.standardiser.mean)
@@ -94,13 +97,54 @@ def test_covariance_falls_back_to_cluster_width_for_small_clusters() -> None:
 
 def test_fixed_is_median_heuristic_and_learned_equals_cluster() -> None:
     x = axis_blobs(2, n=100, sigma=1.0, a=6.0, seed=3)
-    fixed = init_rbf_info(x, 4, "fixed", seed=0)
+    fixed = init_rbf_info(x, 4, "fixed", seed=0, coverage=0.0)
     widths = np.exp(np.asarray(fixed.params.log_widths))
     np.testing.assert_allclose(widths, fixed.median_width, rtol=1e-5)
     learned = init_rbf(x, 4, "learned", seed=0)
     cluster = init_rbf(x, 4, "cluster", seed=0)
     for a, b in zip(learned, cluster):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def _resting_expert(seed: int = 0) -> np.ndarray:
+    """Pendulum-like states: most rest at one point, the rest swing far from it."""
+    rng = np.random.default_rng(seed)
+    rest = 0.02 * rng.normal(size=(800, 2))
+    swings = [m + rng.normal(size=(100, 2)) for m in ([-8.0, 4.0], [-8.0, -4.0])]
+    return np.concatenate([rest, *swings])
+
+
+@pytest.mark.parametrize("method", ["fixed", "density", "cluster", "covariance"])
+def test_coverage_floor_widens_kernels_of_a_resting_expert(method: str) -> None:
+    x = _resting_expert()
+    raw = init_rbf_info(x, 3, method, seed=0, coverage=0.0)
+    info = init_rbf_info(x, 3, method, seed=0)
+    centres = np.asarray(info.params.centres)
+    rest = int(np.argmin(np.linalg.norm(centres * np.asarray(
+        info.params.standardiser.std) + np.asarray(info.params.standardiser.mean), axis=1)))
+    floors = coverage_floors(centres, COVERAGE)
+    if method != "density":  # density rescales to the (degenerate) median heuristic
+        assert raw.widths[rest] < 0.05 * floors[rest]  # the needle the floor fixes
+    if method == "fixed":
+        np.testing.assert_allclose(info.widths, np.median(floors), rtol=1e-5)
+    else:
+        assert np.all(info.widths >= floors * (1 - 1e-5))
+    # The floored reward is felt between clusters: at the midpoint to a neighbour
+    # the resting kernel is far from 0 (it is ~0 without the floor).
+    nb = int(np.argsort(np.linalg.norm(centres - centres[rest], axis=1))[1])
+    mid = (0.5 * (centres[rest] + centres[nb]))[None]
+    mid_raw = mid * np.asarray(info.params.standardiser.std) + np.asarray(
+        info.params.standardiser.mean)
+    phi = np.asarray(features(info.params, jnp.asarray(mid_raw, jnp.float32)))[0]
+    phi_raw = np.asarray(features(raw.params, jnp.asarray(mid_raw, jnp.float32)))[0]
+    assert phi[rest] > 0.1 and phi_raw[rest] < 1e-3
+
+
+def test_coverage_floor_is_the_nearest_centre_rule() -> None:
+    c = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 10.0]])
+    np.testing.assert_allclose(coverage_floors(c, 0.5), [1.5, 1.5, 5.0])
+    with pytest.raises(ValueError, match="coverage"):
+        init_rbf(_X, 3, "cluster", 0, coverage=-1.0)
 
 
 def test_median_heuristic_small_case() -> None:
@@ -113,7 +157,7 @@ def test_density_widths_scale_and_sparsity() -> None:
     tight = rng.normal(size=(300, 2)) * 0.3
     loose = np.array([12.0, 0.0]) + rng.normal(size=(300, 2)) * 2.0
     x = np.concatenate([tight, loose])
-    info = init_rbf_info(x, 2, "density", seed=0)
+    info = init_rbf_info(x, 2, "density", seed=0, coverage=0.0)
     assert info.intrinsic_dim == 2 and info.intrinsic_dim_source == "twonn"
     widths = np.exp(np.asarray(info.params.log_widths))
     # Scaled so the mean width is the median heuristic.
