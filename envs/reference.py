@@ -6,6 +6,8 @@ reward can be compared with the true one on expert states, on a grid and by EPIC
 
 from __future__ import annotations
 
+import functools
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -118,6 +120,7 @@ def sample_actions(name: str, rng: np.random.Generator, n: int) -> np.ndarray:
     return rng.integers(0, 2, n).astype(np.int32)
 
 
+@functools.lru_cache(maxsize=8)
 def random_transitions(
     name: str, num_envs: int = 16, num_steps: int = 128, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -129,7 +132,8 @@ def random_transitions(
 
     Returns:
       ``(obs, actions, next_obs)`` numpy arrays of ``num_envs * num_steps`` rows
-      (``next_obs`` is the true successor, before any auto-reset).
+      (``next_obs`` is the true successor, before any auto-reset); cached, so a sweep
+      that evaluates many rewards simulates (and compiles) this once.
     """
     import jax
 
@@ -149,5 +153,9 @@ def random_transitions(
         return jax.lax.scan(step, env.reset(key), acts)[1]
 
     obs, nxt = run(jax.random.key(seed), jnp.asarray(acts))
-    flat = lambda x: np.asarray(x).reshape((-1,) + x.shape[2:])  # noqa: E731
-    return flat(obs), flat(jnp.asarray(acts)), flat(nxt)
+    def flat(x):
+        x = np.asarray(x).reshape((-1,) + x.shape[2:])
+        x.setflags(write=False)  # shared by the cache
+        return x
+
+    return flat(obs), flat(acts), flat(nxt)

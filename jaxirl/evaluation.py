@@ -10,6 +10,7 @@ gymnasium originals come from ``envs.gymnasium_adapter``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -54,14 +55,11 @@ def reward_agreement(
       ``epic`` (None where undefined, same reason, or skipped).
     """
     rng = np.random.default_rng(seed)
-    grid = ref.obs_grid(env_name)
-    f_learned = jax.jit(lambda x: reward(params, x))
-    f_true = jax.jit(lambda x: ref.state_reward(env_name, x))
+    grid = jnp.asarray(ref.obs_grid(env_name))
+    x = jnp.asarray(expert_obs)
     out = {
-        "corr_expert": _finite_or_none(
-            pearson(f_learned(expert_obs), f_true(expert_obs))
-        ),
-        "corr_grid": _finite_or_none(pearson(f_learned(grid), f_true(grid))),
+        "corr_expert": _finite_or_none(_correlation(env_name, params, x)),
+        "corr_grid": _finite_or_none(_correlation(env_name, params, grid)),
         "epic": None,
     }
     if transitions is not None:
@@ -74,18 +72,27 @@ def reward_agreement(
         obs, act, nxt = (jnp.asarray(np.concatenate(z)) for z in zip(*parts))
         cov = obs[rng.choice(len(obs), 512)]
         cov_a = jnp.asarray(ref.sample_actions(env_name, rng, 512))
-
-        def learned(s, a, s2):
-            return reward(params, s)
-
-        def true(s, a, s2):
-            return ref.true_reward(env_name, s, a, s2)
-
-        d = jax.jit(
-            lambda *x: epic_distance(learned, true, *x, gamma=gamma)
-        )(obs, act, nxt, cov, cov_a)
+        d = _epic(env_name, float(gamma), params, obs, act, nxt, cov, cov_a)
         out["epic"] = _finite_or_none(d)
     return out
+
+
+# Module-level jits with the reward parameters as arguments: a sweep that evaluates many
+# rewards of one shape compiles each once.
+@functools.partial(jax.jit, static_argnums=0)
+def _correlation(env_name, params, obs):
+    return pearson(reward(params, obs), ref.state_reward(env_name, obs))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _epic(env_name, gamma, params, obs, act, nxt, cov, cov_a):
+    def learned(s, a, s2):
+        return reward(params, s)
+
+    def true(s, a, s2):
+        return ref.true_reward(env_name, s, a, s2)
+
+    return epic_distance(learned, true, obs, act, nxt, cov, cov_a, gamma=gamma)
 
 
 def summarise_returns(returns: np.ndarray) -> dict[str, float]:

@@ -86,6 +86,7 @@ def _bad_pendulum_demos(tmp_path):
         ("k", "K"),
         ("missing", "no-such-file.npz"),
         ("env", "unknown environment 'Acrobot-v1'"),
+        ("coverage", "--coverage must be a finite number >= 0"),
     ],
 )
 def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, tmp_path):
@@ -101,6 +102,8 @@ def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, 
         args[1] = str(tmp_path / "no-such-file.npz")
     elif case == "env":
         args += ["--env", "Acrobot-v1"]
+    elif case == "coverage":
+        args += ["--coverage", "-1"]
     proc = subprocess.run(
         [sys.executable, "-m", "jaxirl.train", *args], capture_output=True, text=True
     )

@@ -1,0 +1,83 @@
+"""IRL results over several seeds: ``python -m jaxirl.train`` per environment and seed.
+
+    python benchmarks/results.py --seeds 0,1,2 --envs CartPole-v1,seals/CartPole-v0,Pendulum-v1
+
+Each (environment, seed) is one default run of the CLI (its own directory under
+``--out``); the table gives the mean ± std over seeds of each policy's mean true return
+(100 gymnasium episodes each), the reward agreement and the wall time, Markdown on
+stdout and in ``<out>/results.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noqa: E402
+
+import numpy as np
+
+POLICIES = [
+    ("expert", "expert"),
+    ("irl_policy", "IRL policy"),
+    ("learned_reward_policy", "fresh PPO, learned reward"),
+    ("constant_control", "constant control"),
+    ("random_control", "random control"),
+    ("poly_baseline", "polynomial baseline"),
+]
+
+
+def _ms(xs, f="{:.1f}"):
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return "—"
+    return f"{f.format(np.mean(xs))} ± {f.format(np.std(xs))}"
+
+
+def table(rows_by_env: dict[str, list[dict]]) -> str:
+    head = ["env", "seeds", "K (bandit)"] + [p for _, p in POLICIES] + [
+        "corr (expert)", "corr (grid)", "EPIC", "wall s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for env, rows in rows_by_env.items():
+        cells = [env, str(len(rows)), ",".join(str(r["k"]) for r in rows)]
+        for key, _ in POLICIES:
+            cells.append(_ms([r["returns"].get(key, {}).get("mean") for r in rows]))
+        for key in ("corr_expert", "corr_grid", "epic"):
+            cells.append(_ms([r[key] for r in rows], "{:.3f}"))
+        cells.append(_ms([r["timings_s"]["total_s"] for r in rows], "{:.0f}"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    from jaxirl import train
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--envs", default="CartPole-v1,seals/CartPole-v0,Pendulum-v1")
+    p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--out", default="runs/results")
+    args, extra = p.parse_known_args(argv)
+    rows: dict[str, list[dict]] = {}
+    for env in args.envs.split(","):
+        for seed in (int(s) for s in args.seeds.split(",")):
+            out = os.path.join(args.out, f"{env.replace('/', '-')}-s{seed}")
+            row_path = os.path.join(out, "table_row.json")
+            if not os.path.exists(row_path):  # reuse finished runs
+                rc = train.main(["--env", env, "--seed", str(seed), "--out", out,
+                                 "--quiet", *extra])
+                if rc != 0:
+                    return rc
+            with open(row_path) as f:
+                rows.setdefault(env, []).append(json.load(f))
+    md = table(rows)
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "results.md"), "w") as f:
+        f.write(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
