@@ -4,24 +4,29 @@
                                [--epochs 2] [--ppo-updates 4] [--chunk 20]
 
 For each N, side by side in this one process and interleaved over repeats (N=1 loop,
-N=1 sweep, N=4 loop, ...):
+N=1 sweep, N=4 loop, ...), the same configurations (width method x K in {2, 3} x seed)
+trained for ``--epochs`` IRL epochs by:
 
-- loop: the configurations one after another through ``jax.jit(irl.step)`` (what N
-  calls of ``python -m jaxirl.train`` would compile and run, without their I/O);
-- sweep: the same configurations stacked into one pytree and run through
-  ``jax.jit(jax.vmap(irl.step))`` by ``jaxirl.sweep.run_stacked`` (the code path of
-  ``python -m jaxirl.sweep``), plus, where N > ``--chunk``, the chunked sweep (equal
-  chunks of ``--chunk`` configurations: one compiled shape, bounded memory).
+- loop: one after another through one ``jax.jit(irl.step)``, each with its own K, as
+  ``jaxirl.train`` runs them (the reference). It compiles once per distinct K: the
+  step's shapes depend on K. (Separate ``python -m jaxirl.train`` processes would
+  compile once per configuration; this loop is the cheaper, in-process one.)
+- loop, K padded: the same loop with every K padded to the largest (the sweep's trick),
+  so it compiles once: the best a loop can do.
+- sweep: the configurations stacked into one pytree and run by
+  ``jaxirl.sweep.run_stacked`` (the code path of ``python -m jaxirl.sweep``): one
+  ``jax.jit(jax.vmap(irl.step))``, or for N = 1 the unbatched step; plus, where
+  N > ``--chunk``, the chunked sweep (equal chunks: one compiled shape, bounded memory).
 
-Each measurement builds its step afresh after ``jax.clear_caches()``, so compile time
-counts (it is also shown alone), and each path compiles exactly once: it calls a single
-``Compiled`` object, which refuses arguments of any other shape. The
-configurations cycle through width method x K in {2, 3} x seed, K padded to 3.
-Memory: XLA's own account of one compiled call (arguments + outputs + temporaries,
-``Compiled.memory_analysis()``), i.e. the peak the step needs, and the process's peak
-RSS at the end. Medians over repeats; ratio = loop / sweep wall (above 1: the sweep is
-faster). The IRL budget per configuration is small (``--epochs`` x ``--ppo-updates``):
-the benchmark measures the machinery's scaling, not the learning.
+Each measurement starts from ``jax.clear_caches()``, so compilation counts in the wall
+time. Compilation is also shown alone, as JAX reports it (``jax.monitoring``: tracing
+the step, lowering and XLA's compile of every program the path compiled), with the
+number of compiled IRL-step programs; "run s" is the rest of the wall. Memory: XLA's own account of one compiled step (arguments +
+outputs + temporaries, ``Compiled.memory_analysis()``), i.e. the peak one call needs,
+and the process's peak RSS at the end. Medians over repeats; "loop / this" = loop wall
+over this path's wall (above 1: faster than the loop). The IRL budget per configuration
+is small (``--epochs`` x ``--ppo-updates``): the benchmark measures the machinery's
+scaling, not the learning.
 """
 
 from __future__ import annotations
@@ -43,6 +48,22 @@ import numpy as np  # noqa: E402
 from jaxirl import demos, sweep, train, widths  # noqa: E402
 
 K_VALUES = (2, 3)
+_EVENTS: list[tuple[str, float, str]] = []
+_COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+
+
+def _listen(event, duration, **kw):
+    name = str(kw.get("fun_name", ""))
+    # Tracing: only the step's own (a nested jit's trace happens inside it).
+    if event in _COMPILE_EVENTS[1:] or (event == _COMPILE_EVENTS[0] and "step" in name):
+        _EVENTS.append((event, duration, name))
+
+
+jax.monitoring.register_event_duration_secs_listener(_listen)
 
 
 def configurations(n: int) -> list[tuple[str, int, int]]:
@@ -50,18 +71,18 @@ def configurations(n: int) -> list[tuple[str, int, int]]:
     return [(*grid[i % len(grid)], i // len(grid)) for i in range(n)]
 
 
-def initial_states(machine, rc, expert, confs):
+def initial_states(machine, rc, expert, confs, pad: bool):
     out = []
     for method, k, seed in confs:
-        params = widths.init_rbf(expert, k, method, seed, k_max=max(K_VALUES))
+        params = widths.init_rbf(expert, k, method, seed, k_max=max(K_VALUES) if pad else None)
         hp = train.run_hparams(rc, method == "learned")
         out.append(machine.init(jax.random.key(seed), params, hp))
     return out
 
 
-def _mib(compiled) -> float | None:
+def _mib(fn, *args) -> float | None:
     try:
-        m = compiled.memory_analysis()
+        m = fn.lower(*args).compile().memory_analysis()
         b = (m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
              - m.alias_size_in_bytes)
         return b / 2**20
@@ -69,40 +90,58 @@ def _mib(compiled) -> float | None:
         return None
 
 
-def time_loop(rc, expert, confs) -> dict:
+def _fresh_machine(rc):
     jax.clear_caches()
-    machine, _, _ = train.make_machine(rc)
-    states = initial_states(machine, rc, expert, confs)
-    x = jnp.asarray(expert)
+    train._machine.cache_clear()
+    sweep.chunk_step.cache_clear()
+    return train.make_machine(rc)[0]
+
+
+def _measure(run, memory) -> dict:
+    """Wall, compile time and compiled IRL-step programs of ``run()``; then, untimed,
+    ``memory()`` (the step's XLA memory, or None to skip)."""
+    _EVENTS.clear()
     t0 = time.perf_counter()
-    compiled = jax.jit(machine.step).lower(states[0], x).compile()
-    t_compile = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    for s in states:
-        for _ in range(rc.epochs):
-            s, m = compiled(s, x)
-        jax.block_until_ready(m)
-    return dict(wall=time.perf_counter() - t0, compile=t_compile,
-                run=time.perf_counter() - t1, mib=_mib(compiled), compiles=1)
+    run()
+    wall = time.perf_counter() - t0
+    compile_s = sum(d for _, d, _ in _EVENTS)
+    compiles = sum(1 for e, _, name in _EVENTS
+                   if e.endswith("backend_compile_duration") and "step" in name)
+    return dict(wall=wall, compile=compile_s, run=wall - compile_s, compiles=compiles,
+                mib=memory() if memory else None)
 
 
-def time_sweep(rc, expert, confs, chunk: int | None) -> dict:
-    jax.clear_caches()
-    machine, _, _ = train.make_machine(rc)
-    stacked = sweep._stack(initial_states(machine, rc, expert, confs))
+def time_loop(rc, expert, confs, pad: bool, memory: bool) -> dict:
+    machine = _fresh_machine(rc)
+    states = initial_states(machine, rc, expert, confs, pad)
+    x = jnp.asarray(expert)
+    step = jax.jit(machine.step)
+
+    def run():
+        for s in states:
+            for _ in range(rc.epochs):
+                s, m = step(s, x)
+            jax.block_until_ready(m)
+
+    return _measure(run, memory and (lambda: _mib(step, states[-1], x)))
+
+
+def time_sweep(rc, expert, confs, chunk: int | None, memory: bool) -> dict:
+    machine = _fresh_machine(rc)
+    stacked = sweep._stack(initial_states(machine, rc, expert, confs, pad=True))
     n = len(confs)
     size = chunk if chunk and chunk < n else n
-    vstep = jax.jit(jax.vmap(machine.step, (0, None)))
-    first = jax.tree.map(lambda a: a[:size], stacked)
-    t0 = time.perf_counter()
-    compiled = vstep.lower(first, jnp.asarray(expert)).compile()
-    t_compile = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    final, metrics = sweep.run_stacked(compiled, stacked, expert, rc.epochs, size)
-    jax.block_until_ready(final)
-    assert metrics["gap"].shape[:2] == (rc.epochs, n)
-    return dict(wall=time.perf_counter() - t0, compile=t_compile,
-                run=time.perf_counter() - t1, mib=_mib(compiled), compiles=1)
+
+    def run():
+        final, metrics = sweep.run_stacked(machine.step, stacked, expert, rc.epochs, size)
+        jax.block_until_ready(final)
+        assert metrics["gap"].shape[:2] == (rc.epochs, n)
+
+    def mem():
+        first = jax.tree.map(lambda a: a[:size], stacked)
+        return _mib(sweep.chunk_step(machine.step, size), first, jnp.asarray(expert))
+
+    return _measure(run, memory and mem)
 
 
 def main(argv=None) -> int:
@@ -118,23 +157,28 @@ def main(argv=None) -> int:
                          out="unused").resolved()
     expert = demos.expert_states(train.load_or_make_demos(rc)).astype(np.float32)
     ns = [int(n) for n in args.ns.split(",")]
-    kinds = ["loop", "sweep"] + (["sweep-chunked"] if any(n > args.chunk for n in ns) else [])
+    kinds = ["loop", "loop-padded", "sweep"] + (
+        ["sweep-chunked"] if any(n > args.chunk for n in ns) else [])
     res: dict[tuple[int, str], list[dict]] = {}
-    for _ in range(args.repeats):
+    for rep in range(args.repeats):
         for n in ns:
             confs = configurations(n)
             for kind in kinds:
                 if kind == "sweep-chunked" and n <= args.chunk:
                     continue
-                if kind == "loop":
-                    r = time_loop(rc, expert, confs)
+                memory = rep == 0
+                if kind.startswith("loop"):
+                    r = time_loop(rc, expert, confs, kind == "loop-padded", memory)
                 else:
-                    r = time_sweep(rc, expert, confs, args.chunk if kind != "sweep" else None)
+                    r = time_sweep(rc, expert, confs,
+                                   args.chunk if kind != "sweep" else None, memory)
                 res.setdefault((n, kind), []).append(r)
                 print(f"  N={n:<3} {kind:<14} {r['wall']:7.2f} s", file=sys.stderr, flush=True)
 
     med = {k: {f: statistics.median(r[f] for r in v) for f in ("wall", "compile", "run")}
            | {"mib": v[0]["mib"], "compiles": v[0]["compiles"]} for k, v in res.items()}
+    labels = {"loop": "loop (as jaxirl.train)", "loop-padded": "loop, K padded",
+              "sweep": "sweep", "sweep-chunked": f"sweep, chunks of {args.chunk}"}
     dev = jax.devices()[0]
     print(f"\n{args.env}, {args.epochs} IRL epochs x {args.ppo_updates} PPO updates per "
           f"configuration; {len(jax.devices())} x {dev.platform} ({dev.device_kind}), "
@@ -149,7 +193,7 @@ def main(argv=None) -> int:
             m = med.get((n, kind))
             if m is None:
                 continue
-            label = kind if kind != "sweep-chunked" else f"sweep, chunks of {args.chunk}"
+            label = labels[kind]
             mib = "—" if m["mib"] is None else f"{m['mib']:.0f}"
             print(f"| {n} | {label} | {m['compiles']} | {m['compile']:.2f} | {m['run']:.2f} | "
                   f"{m['wall']:.2f} | {loop / m['wall']:.2f}x | {m['wall'] / n:.3f} | {mib} |")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import functools
 import io
 import os
 import sys
@@ -71,8 +72,40 @@ def _sharding(n: int):
     return NamedSharding(mesh, PartitionSpec("config")), NamedSharding(mesh, PartitionSpec())
 
 
-def run_stacked(step, states, expert_obs, epochs: int, chunk_size: int | None, progress=None):
-    """Trains stacked states ``epochs`` times through a vmapped step, chunk by chunk.
+@functools.lru_cache(maxsize=16)
+def chunk_step(step, chunk: int):
+    """The jitted step of a chunk of ``chunk`` stacked states, built once per step and size.
+
+    ``jax.jit(jax.vmap(step, (0, None)))``; a chunk of one runs the unbatched step inside
+    (the states' leading axis squeezed off and put back in the same program), which is
+    what a single ``jaxirl.train`` run compiles: on XLA:CPU the vmapped program takes
+    20-40% longer to compile, even over a batch of one.
+    """
+    import jax
+
+    if chunk > 1:
+        return jax.jit(jax.vmap(step, (0, None)))
+
+    def one_config_step(states, expert_obs):
+        state, metrics = step(_index(states, 0), expert_obs)
+        return jax.tree.map(lambda x: x[None], (state, metrics))
+
+    return jax.jit(one_config_step)
+
+
+def run_stacked(step, states, expert_obs, epochs: int, chunk_size: int | None = None,
+                progress=None):
+    """Trains stacked states ``epochs`` times, chunk by chunk, through one compiled step.
+
+    Args:
+      step: the pure, unbatched ``irl_step(state, expert_obs) -> (state, metrics)``.
+      states: ``IRLState`` stacked over configurations (leading axis N).
+      expert_obs: ``[n, d]`` expert states (shared by all configurations).
+      epochs: IRL epochs.
+      chunk_size: configurations per call (None: all at once). Rounded up to a multiple
+        of the device count; the last chunk is padded with copies of the last
+        configuration, so every call has the same shape and the step compiles once.
+      progress: a tqdm-like bar updated once per epoch, or None.
 
     Returns:
       ``(final states, metrics)``: metrics a dict of ``[epochs, N, ...]`` arrays.
@@ -82,7 +115,7 @@ def run_stacked(step, states, expert_obs, epochs: int, chunk_size: int | None, p
 
     n = int(jax.tree.leaves(states)[0].shape[0])
     n_dev = len(jax.devices())
-    chunk = chunk_size or n
+    chunk = min(chunk_size or n, n)
     chunk = -(-chunk // n_dev) * n_dev  # a multiple of the device count
     n_pad = -(-n // chunk) * chunk
     if n_pad > n:  # pad with copies of the last configuration (dropped afterwards)
@@ -96,22 +129,28 @@ def run_stacked(step, states, expert_obs, epochs: int, chunk_size: int | None, p
     chunks = [jax.tree.map(lambda x: x[i : i + chunk], states) for i in range(0, n_pad, chunk)]
     if shard is not None:
         chunks = [jax.device_put(c, shard) for c in chunks]
+    fn = chunk_step(step, chunk)
     history = []
     for _ in range(epochs):
         ms = []
         for j, c in enumerate(chunks):
-            chunks[j], m = step(c, expert)
+            chunks[j], m = fn(c, expert)
             ms.append(m)
         history.append(jax.tree.map(lambda *x: np.concatenate(x)[:n], *jax.device_get(ms)))
         if progress is not None:
             progress.update(1)
-    final = jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks)
+    final = chunks[0] if len(chunks) == 1 and n_pad == n else (
+        jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks))
     metrics = {k: np.stack([h[k] for h in history]) for k in history[0]}
     return final, metrics
 
 
-def _eval_policies(env_name, static, ppo_states, n, episodes, seed):
-    """Gymnasium returns ``[n, episodes]`` of stacked policies (one compiled policy)."""
+def _eval_policies(env_name, static, ppo_states, n, episodes):
+    """Gymnasium returns ``[n, episodes]`` of stacked policies (one compiled policy).
+
+    Episode seeds as ``jaxirl.train`` evaluates a fresh policy (10_002 on), so a
+    configuration's return compares with a single run's.
+    """
     import jax
     import jax.numpy as jnp
 
@@ -157,8 +196,7 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
     bres = bandit.select_k(expert_obs, cfg.ks, rc.bandit_trials, rc.seed)
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
 
-    machine, step, static = train_mod.make_machine(rc)
-    vstep = jax.jit(jax.vmap(machine.step, (0, None)))
+    machine, _, static = train_mod.make_machine(rc)
     confs = configurations(cfg)
     k_max = max(cfg.ks)
     states = []
@@ -171,7 +209,7 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
     stacked = _stack(states)
     n = len(confs)
     bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{n}", disable=not progress)
-    final, metrics = run_stacked(vstep, stacked, expert_obs, rc.epochs, cfg.chunk_size, bar)
+    final, metrics = run_stacked(machine.step, stacked, expert_obs, rc.epochs, cfg.chunk_size, bar)
     t_irl = time.perf_counter() - t0
     keys = jax.vmap(lambda s: jax.random.split(jax.random.key(s + 1), 4)[0])(
         np.array([s for _, _, s in confs])
@@ -180,9 +218,9 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
     from jaxirl.irl import frozen
 
     fresh_init = jax.vmap(machine.init)(keys, final.reward_params, frozen(frozen_hp))
-    fresh, _ = run_stacked(vstep, fresh_init, expert_obs, rc.epochs, cfg.chunk_size, bar)
+    fresh, _ = run_stacked(machine.step, fresh_init, expert_obs, rc.epochs, cfg.chunk_size, bar)
     bar.close()
-    returns = _eval_policies(rc.env, static, fresh.ppo_state, n, rc.eval_episodes, rc.seed)
+    returns = _eval_policies(rc.env, static, fresh.ppo_state, n, rc.eval_episodes)
     trans = train_mod._transitions(demo)
     agree = [
         evaluation.reward_agreement(rc.env, _index(final.reward_params, i), expert_obs,
@@ -198,20 +236,18 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
             rows.append(_row(method, k, sil.get(k), gaps, rets, [agree[i] for i in idx]))
     base = None
     if rc.baseline:
-        pm, pstep, pstatic = train_mod.make_machine(rc)
-        pv = jax.jit(jax.vmap(pm.step, (0, None)))
         poly = widths.init_poly(expert_obs)
         pstates = _stack([
-            pm.init(jax.random.key(s), poly, train_mod.run_hparams(rc, False))
+            machine.init(jax.random.key(s), poly, train_mod.run_hparams(rc, False))
             for s in range(cfg.seeds)
         ])
-        pfinal, pmetrics = run_stacked(pv, pstates, expert_obs, rc.epochs, None)
+        pfinal, pmetrics = run_stacked(machine.step, pstates, expert_obs, rc.epochs, None)
         pkeys = keys[: cfg.seeds]
-        pfresh_init = jax.vmap(pm.init)(pkeys, pfinal.reward_params,
+        pfresh_init = jax.vmap(machine.init)(pkeys, pfinal.reward_params,
                                         frozen(_stack([train_mod.run_hparams(rc, False)] * cfg.seeds)))
-        pfresh, _ = run_stacked(pv, pfresh_init, expert_obs, rc.epochs, None)
-        prets = _eval_policies(rc.env, pstatic, pfresh.ppo_state, cfg.seeds,
-                               rc.eval_episodes, rc.seed).mean(1)
+        pfresh, _ = run_stacked(machine.step, pfresh_init, expert_obs, rc.epochs, None)
+        prets = _eval_policies(rc.env, static, pfresh.ppo_state, cfg.seeds,
+                               rc.eval_episodes).mean(1)
         pagree = [
             evaluation.reward_agreement(rc.env, _index(pfinal.reward_params, i),
                                         expert_obs, trans, seed=rc.seed)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import sys
@@ -179,14 +180,24 @@ def _stack_metrics(history: list[dict]) -> dict[str, np.ndarray]:
 
 
 def make_machine(cfg: RunConfig):
-    """``(machine, jitted step, static config)`` of the IRL loop for ``cfg``."""
+    """``(machine, jitted step, static config)`` of the IRL loop for ``cfg``.
+
+    Memoised on the settings that shape the compiled program (environment, PPO updates
+    per epoch, rollout length), so runs and sweeps in one process that share them share
+    one jitted step and its compilations.
+    """
+    return _machine(cfg.env, int(cfg.ppo_updates), int(cfg.expert_steps))
+
+
+@functools.lru_cache(maxsize=8)
+def _machine(env_name: str, ppo_updates: int, rollout_steps: int):
     import jax
 
     from jaxirl import config, irl, ppo
 
-    ppo_cfg = ppo.default_config(cfg.env, warm_start=True, num_updates=cfg.ppo_updates)
+    ppo_cfg = ppo.default_config(env_name, warm_start=True, num_updates=ppo_updates)
     static = config.StaticConfig(
-        env_name=cfg.env, ppo=ppo_cfg, rollout_envs=32, rollout_steps=int(cfg.expert_steps)
+        env_name=env_name, ppo=ppo_cfg, rollout_envs=32, rollout_steps=rollout_steps
     )
     machine = irl.make_irl(static)
     return machine, jax.jit(machine.step), static

@@ -50,7 +50,9 @@ def test_configuration_equals_single_run(small_sweep, demo_file, tmp_path):
                                    rtol=2e-3, atol=1e-6)
 
 
-def test_chunked_sweep_equals_whole(small_sweep):
+@pytest.mark.parametrize("chunk_size", [3, 1])
+def test_chunked_sweep_equals_whole(small_sweep, chunk_size):
+    # 3: equal chunks, the last padded; 1: the unbatched step, one configuration a call.
     import jax
 
     cfg, res = small_sweep
@@ -60,39 +62,45 @@ def test_chunked_sweep_equals_whole(small_sweep):
     demo = train.load_or_make_demos(rc)
     expert = demos.expert_states(demo)
     machine, _, _ = train.make_machine(rc)
-    vstep = jax.jit(jax.vmap(machine.step, (0, None)))
     confs = sweep.configurations(cfg)
     states = sweep._stack([
         machine.init(jax.random.key(s), widths.init_rbf(expert, k, m, s, k_max=3),
                      train.run_hparams(rc, m == "learned"))
         for m, k, s in confs
     ])
-    _, chunked = sweep.run_stacked(vstep, states, expert, rc.epochs, chunk_size=3)
+    _, chunked = sweep.run_stacked(machine.step, states, expert, rc.epochs, chunk_size)
     np.testing.assert_allclose(chunked["gap"], res["metrics"]["gap"], rtol=2e-3, atol=1e-6)
 
 
-@pytest.mark.skip(
-    reason="with --xla_force_host_platform_device_count=4 on 2 cores the sharded sweep "
-    "did not finish within 15 minutes here (a hang like the one envs._xla_flags works "
-    "around, or just 4 virtual devices on 2 cores); left open"
-)
+@pytest.mark.slow
 def test_four_cpu_devices_give_the_same_numbers(small_sweep, demo_file, tmp_path):
+    # The same sweep in a process with four CPU devices: the configuration axis is
+    # sharded over a Mesh of all four (checked on the step's output), and every gap
+    # matches the one-device sweep.
     cfg, res = small_sweep
     code = (
         "import json, sys, numpy as np\n"
         "import jax, jaxirl\n"
-        "from jaxirl import sweep, train\n"
+        "from jaxirl import demos, sweep, train, widths\n"
         "assert len(jax.devices()) == 4, jax.devices()\n"
         f"rc = train.RunConfig(demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
         f"cfg = sweep.SweepConfig(run=rc, ks=(2, 3), width_methods=('cluster', 'learned'),"
         f" seeds=2, out={str(tmp_path)!r})\n"
         "r = sweep.run_sweep(cfg, progress=False)\n"
+        "machine, _, _ = train.make_machine(rc)\n"
+        "expert = demos.expert_states(train.load_or_make_demos(rc))\n"
+        "s = machine.init(jax.random.key(0), widths.init_rbf(expert, 3, 'cluster', 0),"
+        " train.run_hparams(rc, False))\n"
+        "final, _ = sweep.run_stacked(machine.step, sweep._stack([s] * 8), expert, 1)\n"
+        "sh = final.epoch.sharding\n"
+        "assert len(sh.device_set) == 4 and not sh.is_fully_replicated, sh\n"
+        "assert r['table_i']['devices'] == 4\n"
         "print(json.dumps(r['metrics']['gap'].tolist()))\n"
     )
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, timeout=900)
+                          env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     gaps = np.asarray(json.loads(proc.stdout.strip().splitlines()[-1]))
     np.testing.assert_allclose(gaps, res["metrics"]["gap"], rtol=2e-3, atol=1e-6)
