@@ -306,8 +306,12 @@ def normalize_obs(config: PPOConfig, stats: RunningStats, obs: jax.Array) -> jax
 
 
 # --------------------------------------------------------------------------- network
+@jax.jit
 def _gram_schmidt(a: jax.Array) -> jax.Array:
     """Q of the QR decomposition of a tall ``a [m, n]`` (positive ``diag(R)``).
+
+    Jitted at module level: an eager ``init`` (one per run, and per configuration in
+    a sweep) then compiles its loop once per shape, not once per call.
 
     Classical Gram-Schmidt, orthogonalised twice per column, in plain matmuls: no
     LAPACK call, so a vmapped ``init`` (seeds stacked) never reaches jaxlib's batched

@@ -42,11 +42,34 @@ class SweepConfig:
     out: str = "sweeps/sweep"
 
 
-def _stack(trees):
+@functools.lru_cache(maxsize=None)
+def _programs():
+    """Jitted stack / split / merge of state pytrees: one compiled program each, where
+    eager ``jnp`` calls leaf by leaf would compile (and dispatch) one per leaf shape."""
     import jax
     import jax.numpy as jnp
 
-    return jax.tree.map(lambda *x: jnp.stack(x), *trees)
+    def stack(trees):
+        return jax.tree.map(lambda *x: jnp.stack(x), *trees)
+
+    def split(tree, chunk, n_pad):  # pad with copies of the last row, then cut in chunks
+        def pad(x):
+            return jnp.concatenate([x, jnp.repeat(x[-1:], n_pad - x.shape[0], 0)])
+
+        tree = jax.tree.map(pad, tree)
+        return tuple(jax.tree.map(lambda x: x[i : i + chunk], tree)
+                     for i in range(0, n_pad, chunk))
+
+    def merge(chunks, n):
+        return jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks)
+
+    return (jax.jit(stack), jax.jit(split, static_argnums=(1, 2)),
+            jax.jit(merge, static_argnums=1))
+
+
+def _stack(trees):
+    """A list of pytrees stacked along a new leading axis."""
+    return _programs()[0](list(trees))
 
 
 def _index(tree, i):
@@ -113,20 +136,17 @@ def run_stacked(step, states, expert_obs, epochs: int, chunk_size: int | None = 
     import jax
     import jax.numpy as jnp
 
+    _, split, merge = _programs()
     n = int(jax.tree.leaves(states)[0].shape[0])
     n_dev = len(jax.devices())
     chunk = min(chunk_size or n, n)
     chunk = -(-chunk // n_dev) * n_dev  # a multiple of the device count
     n_pad = -(-n // chunk) * chunk
-    if n_pad > n:  # pad with copies of the last configuration (dropped afterwards)
-        states = jax.tree.map(
-            lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], n_pad - n, 0)]), states
-        )
     shard, replicated = _sharding(chunk)
     expert = jnp.asarray(expert_obs)
     if replicated is not None:
         expert = jax.device_put(expert, replicated)
-    chunks = [jax.tree.map(lambda x: x[i : i + chunk], states) for i in range(0, n_pad, chunk)]
+    chunks = [states] if n_pad == n == chunk else list(split(states, chunk, n_pad))
     if shard is not None:
         chunks = [jax.device_put(c, shard) for c in chunks]
     fn = chunk_step(step, chunk)
@@ -139,8 +159,7 @@ def run_stacked(step, states, expert_obs, epochs: int, chunk_size: int | None = 
         history.append(jax.tree.map(lambda *x: np.concatenate(x)[:n], *jax.device_get(ms)))
         if progress is not None:
             progress.update(1)
-    final = chunks[0] if len(chunks) == 1 and n_pad == n else (
-        jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks))
+    final = chunks[0] if len(chunks) == 1 and n_pad == n else merge(tuple(chunks), n)
     metrics = {k: np.stack([h[k] for h in history]) for k in history[0]}
     return final, metrics
 
@@ -158,9 +177,10 @@ def _eval_policies(env_name, static, ppo_states, n, episodes):
     from jaxirl import ppo
 
     fn = jax.jit(ppo.make_policy(env_name, static.ppo, True))
+    params, obs_norm = jax.device_get((ppo_states.params, ppo_states.obs_norm))
     out = []
     for i in range(n):
-        pp = ppo.PolicyParams(*(_index(x, i) for x in (ppo_states.params, ppo_states.obs_norm)))
+        pp = ppo.PolicyParams(_index(params, i), _index(obs_norm, i))
         out.append(
             evaluate_policy(
                 env_name, lambda o, pp=pp: np.asarray(fn(pp, jnp.asarray(o))), episodes,
@@ -168,6 +188,20 @@ def _eval_policies(env_name, static, ppo_states, n, episodes):
             )
         )
     return np.stack(out)
+
+
+def _fresh_states(machine, rc, rewards, seeds):
+    """Stacked states of fresh policies on fixed ``rewards`` (stacked, on the host):
+    configuration i with the key ``jaxirl.train`` gives seed ``seeds[i]``'s fresh policy."""
+    import jax
+
+    from jaxirl.irl import frozen
+
+    hp = frozen(train_mod.run_hparams(rc, False))
+    return _stack([
+        machine.init(jax.random.split(jax.random.key(s + 1), 4)[0], _index(rewards, i), hp)
+        for i, s in enumerate(seeds)
+    ])
 
 
 def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
@@ -211,19 +245,14 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
     bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{n}", disable=not progress)
     final, metrics = run_stacked(machine.step, stacked, expert_obs, rc.epochs, cfg.chunk_size, bar)
     t_irl = time.perf_counter() - t0
-    keys = jax.vmap(lambda s: jax.random.split(jax.random.key(s + 1), 4)[0])(
-        np.array([s for _, _, s in confs])
-    )
-    frozen_hp = _stack([train_mod.run_hparams(rc, False)] * n)
-    from jaxirl.irl import frozen
-
-    fresh_init = jax.vmap(machine.init)(keys, final.reward_params, frozen(frozen_hp))
+    final_rewards = jax.device_get(final.reward_params)
+    fresh_init = _fresh_states(machine, rc, final_rewards, [s for _, _, s in confs])
     fresh, _ = run_stacked(machine.step, fresh_init, expert_obs, rc.epochs, cfg.chunk_size, bar)
     bar.close()
     returns = _eval_policies(rc.env, static, fresh.ppo_state, n, rc.eval_episodes)
     trans = train_mod._transitions(demo)
     agree = [
-        evaluation.reward_agreement(rc.env, _index(final.reward_params, i), expert_obs,
+        evaluation.reward_agreement(rc.env, _index(final_rewards, i), expert_obs,
                                     trans, seed=rc.seed)
         for i in range(n)
     ]
@@ -242,14 +271,13 @@ def run_sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, A
             for s in range(cfg.seeds)
         ])
         pfinal, pmetrics = run_stacked(machine.step, pstates, expert_obs, rc.epochs, None)
-        pkeys = keys[: cfg.seeds]
-        pfresh_init = jax.vmap(machine.init)(pkeys, pfinal.reward_params,
-                                        frozen(_stack([train_mod.run_hparams(rc, False)] * cfg.seeds)))
+        poly_rewards = jax.device_get(pfinal.reward_params)
+        pfresh_init = _fresh_states(machine, rc, poly_rewards, range(cfg.seeds))
         pfresh, _ = run_stacked(machine.step, pfresh_init, expert_obs, rc.epochs, None)
         prets = _eval_policies(rc.env, static, pfresh.ppo_state, cfg.seeds,
                                rc.eval_episodes).mean(1)
         pagree = [
-            evaluation.reward_agreement(rc.env, _index(pfinal.reward_params, i),
+            evaluation.reward_agreement(rc.env, _index(poly_rewards, i),
                                         expert_obs, trans, seed=rc.seed)
             for i in range(cfg.seeds)
         ]
