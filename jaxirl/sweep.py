@@ -8,7 +8,8 @@ its parameters and ``Hparams``. The states are stacked into one pytree and train
 ``jax.vmap`` of the same ``irl_step`` a single run uses; with several devices the
 configuration axis is sharded over a ``jax.sharding.Mesh`` (``jit`` propagates the
 ``NamedSharding``), on one device it runs as is. ``chunk_size`` bounds memory by
-training the configurations in equal chunks (one compiled shape). The polynomial
+training the configurations in equal chunks (one compiled shape); a chunk of one runs
+the unbatched step, the program a single run compiles. The polynomial
 baseline runs alongside (vmapped over seeds). Then a fresh policy is trained on each
 final reward (the same compiled step, frozen) and evaluated in gymnasium.
 """
