@@ -222,18 +222,14 @@ def train_on_fixed_reward(step, machine, reward_params, key, hparams, expert_obs
     """A fresh policy trained for ``epochs`` on a fixed reward.
 
     It runs the IRL step itself with ``frozen`` hyperparameters, so it shares the IRL
-    run's compilation (and, vmapped, a sweep's). ``reward_params``, ``key`` and
-    ``hparams`` may be stacked for a vmapped ``step``.
+    run's compilation (a sweep does the same over stacked states: ``jaxirl.sweep``).
     """
     import jax
     import jax.numpy as jnp
 
     from jaxirl.irl import frozen
 
-    init = machine.init
-    if jnp.ndim(jax.tree.leaves(hparams)[0]) > 0:  # stacked: one state per config
-        init = jax.vmap(machine.init)
-    state = init(key, reward_params, frozen(hparams))
+    state = machine.init(key, reward_params, frozen(hparams))
     expert = jnp.asarray(expert_obs)
     for _ in range(epochs):
         state, _ = step(state, expert)
