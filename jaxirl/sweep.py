@@ -178,10 +178,12 @@ def _eval_policies(env_name, static, ppo_states, n, episodes):
     from jaxirl import ppo
 
     fn = jax.jit(ppo.make_policy(env_name, static.ppo, True))
+    # Sliced on the host (no per-leaf compiles), then put on the device once per policy,
+    # not with every call of the episode loop.
     params, obs_norm = jax.device_get((ppo_states.params, ppo_states.obs_norm))
     out = []
     for i in range(n):
-        pp = ppo.PolicyParams(_index(params, i), _index(obs_norm, i))
+        pp = jax.device_put(ppo.PolicyParams(_index(params, i), _index(obs_norm, i)))
         out.append(
             evaluate_policy(
                 env_name, lambda o, pp=pp: np.asarray(fn(pp, jnp.asarray(o))), episodes,
