@@ -71,7 +71,7 @@ def make_ours(name, batch, steps):
 
 
 def make_bare(name, batch, steps):
-    limit = envs.TIME_LIMITS[name]
+    limit = envs.get_spec(name).time_limit
     if name == "Pendulum-v1":
         p, high = pendulum.PendulumParams(), jnp.array([jnp.pi, 1.0])
 

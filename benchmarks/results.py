@@ -17,7 +17,10 @@ import sys
 
 sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noqa: E402
 
-import numpy as np
+import numpy as np  # noqa: E402
+
+import envs  # noqa: E402
+from jaxirl import train  # noqa: E402
 
 POLICIES = [
     ("expert", "expert"),
@@ -52,8 +55,6 @@ def table(rows_by_env: dict[str, list[dict]]) -> str:
 
 
 def main(argv=None) -> int:
-    from jaxirl import train
-
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="CartPole-v1,seals/CartPole-v0,Pendulum-v1")
     p.add_argument("--seeds", default="0,1,2")
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     rows: dict[str, list[dict]] = {}
     for env in args.envs.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
-            out = os.path.join(args.out, f"{env.replace('/', '-')}-s{seed}")
+            out = os.path.join(args.out, f"{envs.get_spec(env).slug}-s{seed}")
             row_path = os.path.join(out, "table_row.json")
             if not os.path.exists(row_path):  # reuse finished runs
                 rc = train.main(["--env", env, "--seed", str(seed), "--out", out,

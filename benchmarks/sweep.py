@@ -14,7 +14,7 @@ trained for ``--epochs`` IRL epochs by:
 - loop, K padded: the same loop with every K padded to the largest (the sweep's trick),
   so it compiles once: the best a loop can do.
 - sweep: the configurations stacked into one pytree and run by
-  ``jaxirl.sweep.run_stacked`` (the code path of ``python -m jaxirl.sweep``): one
+  ``jaxirl.pipeline.run_epochs`` (the code path of ``python -m jaxirl.sweep``): one
   ``jax.jit(jax.vmap(irl.step))``, or for N = 1 the unbatched step; plus, where
   N > ``--chunk``, the chunked sweep (equal chunks: one compiled shape, bounded memory).
 
@@ -43,9 +43,10 @@ sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noq
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 
-from jaxirl import demos, sweep, train, widths  # noqa: E402
+from jaxirl import pipeline, widths  # noqa: E402
+from jaxirl.families import RBF  # noqa: E402
+from jaxirl.run_config import RunConfig, run_keys  # noqa: E402
 
 K_VALUES = (2, 3)
 _EVENTS: list[tuple[str, float, str]] = []
@@ -75,8 +76,8 @@ def initial_states(machine, rc, expert, confs, pad: bool):
     out = []
     for method, k, seed in confs:
         params = widths.init_rbf(expert, k, method, seed, k_max=max(K_VALUES) if pad else None)
-        hp = train.run_hparams(rc, method == "learned")
-        out.append(machine.init(jax.random.key(seed), params, hp))
+        hp = pipeline.run_hparams(rc, method == "learned")
+        out.append(machine.init(run_keys(seed).irl, params, hp))
     return out
 
 
@@ -92,9 +93,9 @@ def _mib(fn, *args) -> float | None:
 
 def _fresh_machine(rc):
     jax.clear_caches()
-    train._machine.cache_clear()
-    sweep.chunk_step.cache_clear()
-    return train.make_machine(rc)[0]
+    pipeline._machine.cache_clear()
+    pipeline.chunk_step.cache_clear()
+    return pipeline.make_machine(rc, RBF).irl
 
 
 def _measure(run, memory) -> dict:
@@ -128,18 +129,19 @@ def time_loop(rc, expert, confs, pad: bool, memory: bool) -> dict:
 
 def time_sweep(rc, expert, confs, chunk: int | None, memory: bool) -> dict:
     machine = _fresh_machine(rc)
-    stacked = sweep._stack(initial_states(machine, rc, expert, confs, pad=True))
+    stacked = pipeline.stack(initial_states(machine, rc, expert, confs, pad=True))
     n = len(confs)
     size = chunk if chunk and chunk < n else n
 
     def run():
-        final, metrics = sweep.run_stacked(machine.step, stacked, expert, rc.epochs, size)
+        final, metrics = pipeline.run_epochs(machine.step, stacked, expert, rc.epochs,
+                                             size)
         jax.block_until_ready(final)
         assert metrics["gap"].shape[:2] == (rc.epochs, n)
 
     def mem():
         first = jax.tree.map(lambda a: a[:size], stacked)
-        return _mib(sweep.chunk_step(machine.step, size), first, jnp.asarray(expert))
+        return _mib(pipeline.chunk_step(machine.step, size), first, jnp.asarray(expert))
 
     return _measure(run, memory and mem)
 
@@ -153,9 +155,9 @@ def main(argv=None) -> int:
     p.add_argument("--ppo-updates", type=int, default=4)
     p.add_argument("--chunk", type=int, default=20)
     args = p.parse_args(argv)
-    rc = train.RunConfig(env=args.env, epochs=args.epochs, ppo_updates=args.ppo_updates,
-                         out="unused").resolved()
-    expert = demos.expert_states(train.load_or_make_demos(rc)).astype(np.float32)
+    rc = RunConfig(env=args.env, epochs=args.epochs, ppo_updates=args.ppo_updates,
+                   out="unused").resolved()
+    expert = pipeline.load_data(rc).expert_obs
     ns = [int(n) for n in args.ns.split(",")]
     kinds = ["loop", "loop-padded", "sweep"] + (
         ["sweep-chunked"] if any(n > args.chunk for n in ns) else [])

@@ -15,10 +15,15 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import Env, State
 from flax import struct
+
+from envs.actions import discrete_action
+from envs.spec import EnvSpec, IRLDefaults
 
 
 @struct.dataclass
@@ -107,17 +112,7 @@ class CartPole(Env):
         return State(pipeline_state=state, obs=state, reward=zero, done=zero)
 
     def step(self, state: State, action: jax.Array) -> State:
-        action = jnp.asarray(action)
-        if action.shape != ():
-            raise ValueError(
-                f"{self.name} expects a scalar integer action (shape ()), got shape "
-                f"{action.shape}; batch with VmapWrapper/envs.make(batch_size=...)."
-            )
-        if not jnp.issubdtype(action.dtype, jnp.integer):
-            raise TypeError(
-                f"{self.name} expects an integer action in {{0, 1}}, got dtype "
-                f"{action.dtype}."
-            )
+        action = discrete_action(self.name, action, 2)
         new = _dynamics(self.params, state.pipeline_state, action)
         oob = out_of_bounds(self.params, new)
         if self.fixed_horizon:
@@ -143,3 +138,81 @@ class CartPole(Env):
     @property
     def backend(self) -> str:
         return "jax"
+
+
+# ----------------------------------------------------------------------------- specs
+class FixedHorizonCartPole(gym.Wrapper):
+    """seals/CartPole-v0 on gymnasium's CartPole-v1 physics (for evaluation).
+
+    Never terminated; reward 1.0 while the pole is upright and the cart in bounds, else
+    0.0; the time limit (500) comes from ``gym.make(..., max_episode_steps=500)``.
+    As seals does, the "stepped past termination" bookkeeping is cleared each step.
+    """
+
+    def step(self, action):
+        self.env.unwrapped.steps_beyond_terminated = None
+        obs, _, terminated, truncated, info = self.env.step(action)
+        return obs, 0.0 if terminated else 1.0, False, truncated, info
+
+
+def upright_reward(obs: jax.Array) -> jax.Array:
+    """seals/CartPole-v0's reward of a state ``[..., 4]``: 1 while upright and in bounds."""
+    return (~out_of_bounds(CartPoleParams(), obs)).astype(jnp.float32)
+
+
+def constant_reward(obs: jax.Array, *_) -> jax.Array:
+    """CartPole-v1's reward: 1 on every step."""
+    return jnp.ones(jnp.shape(obs)[:-1])
+
+
+def state_feedback(obs: np.ndarray) -> np.ndarray:
+    """A state-feedback controller (not PPO; 500 on both variants): push toward where
+    the pole falls, ``theta + 0.5 theta_dot + 0.01 x_dot > 0``. ``[N, 4] -> [N]``."""
+    return (obs[:, 2] + 0.5 * obs[:, 3] + 0.01 * obs[:, 1] > 0).astype(np.int32)
+
+
+_COMMON = dict(
+    time_limit=CartPole.max_episode_steps,
+    gym_id="CartPole-v1",
+    sample_actions=lambda rng, n: rng.integers(0, 2, n).astype(np.int32),
+    # (x, x_dot, theta, theta_dot) over the region where episodes live (theta a little
+    # past the 12 degree threshold, so the seals reward's edge is inside the grid).
+    grid_ranges=((-2.4, 2.4), (-2.0, 2.0), (-0.25, 0.25), (-2.5, 2.5)),
+    grid_points=9,
+    slice_axes=(2, 3),
+    slice_labels=("theta", "theta_dot"),
+    # 8 envs x 128 steps x 300 updates (3.1e5 steps), 4 epochs of 2 minibatches, lr
+    # 2.5e-3 annealed, entropy 0.01, raw observations: 500 (greedy) for every seed tried.
+    # Not normalised: after a fall seals' state drifts without bound and running
+    # statistics would squash the upright region (mean return 22 with, 500 without).
+    ppo=dict(
+        num_envs=8, num_steps=128, num_updates=300, update_epochs=4, num_minibatches=2,
+        gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, lr=2.5e-3,
+        anneal_lr=True,
+    ),
+    scripted_policy=state_feedback,
+)
+SPEC = EnvSpec(
+    name="CartPole-v1",
+    make=CartPole,
+    transition_reward=constant_reward,
+    state_reward=constant_reward,
+    # The report's settings (METHOD.md section 5).
+    irl=IRLDefaults(
+        demo_episodes=10, demo_steps=200, k_candidates=(2, 3), bandit_trials=5,
+        epochs=5, ppo_updates=60,
+    ),
+    **_COMMON,
+)
+SEALS_SPEC = EnvSpec(
+    name="seals/CartPole-v0",
+    make=lambda **kwargs: CartPole(fixed_horizon=True, **kwargs),
+    gym_wrapper=FixedHorizonCartPole,
+    transition_reward=lambda obs, action, next_obs: upright_reward(next_obs),
+    state_reward=upright_reward,
+    irl=IRLDefaults(
+        demo_episodes=10, demo_steps=500, k_candidates=(2, 3), bandit_trials=5,
+        epochs=5, ppo_updates=60,
+    ),
+    **_COMMON,
+)

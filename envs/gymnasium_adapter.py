@@ -17,44 +17,30 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs as jenvs
+from brax.envs.base import Env
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
-class FixedHorizonCartPole(gym.Wrapper):
-    """seals/CartPole-v0 on gymnasium's CartPole-v1 physics.
+def make_gymnasium(env: str | jenvs.EnvSpec, *, time_limit: bool = True) -> gym.Env:
+    """The gymnasium original of ``env`` (with its time limit unless told not).
 
-    Never terminated; reward 1.0 while the pole is upright and the cart in bounds, else
-    0.0; the time limit (500) comes from ``gym.make(..., max_episode_steps=500)``.
-    As seals does, the "stepped past termination" bookkeeping is cleared each step.
+    Raises:
+      ValueError: for an unknown environment or one without a gymnasium original.
     """
-
-    def step(self, action):
-        self.env.unwrapped.steps_beyond_terminated = None
-        obs, _, terminated, truncated, info = self.env.step(action)
-        return obs, 0.0 if terminated else 1.0, False, truncated, info
-
-
-def make_gymnasium(name: str, *, time_limit: bool = True) -> gym.Env:
-    """The gymnasium original of port ``name`` (with its time limit unless told not)."""
-    if name not in jenvs.ENV_NAMES:
-        raise ValueError(
-            f"unknown environment {name!r}; known environments: "
-            f"{', '.join(jenvs.ENV_NAMES)}"
-        )
-    limit = jenvs.TIME_LIMITS[name] if time_limit else None
-    env = gym.make(
-        jenvs.GYMNASIUM_IDS[name], max_episode_steps=limit, disable_env_checker=True
-    )
-    if name == "seals/CartPole-v0":
-        env = FixedHorizonCartPole(env)
-    return env
+    spec = jenvs.get_spec(env)
+    if spec.gym_id is None:
+        raise ValueError(f"{spec.name} has no gymnasium original")
+    limit = spec.time_limit if time_limit else None
+    out = gym.make(spec.gym_id, max_episode_steps=limit, disable_env_checker=True)
+    return out if spec.gym_wrapper is None else spec.gym_wrapper(out)
 
 
-def _gym_action(name: str, action: np.ndarray):
-    return np.asarray(action, np.float32).reshape(1) if name == "Pendulum-v1" else int(
-        action
-    )
+def _gym_action(env: Env, action: np.ndarray):
+    """One row of a JAX policy's actions as the gymnasium original takes it."""
+    if env.discrete_actions:
+        return int(action)
+    return np.asarray(action, np.float32).reshape(env.action_size)
 
 
 class StepParity(NamedTuple):
@@ -68,13 +54,29 @@ class StepParity(NamedTuple):
     gym_terminated: np.ndarray  # [N] bool
 
 
+def _parity(p_obs, p_rew, p_term, g_obs, g_rew, g_term) -> StepParity:
+    """``StepParity`` of the port's and gymnasium's obs ``[N, d]``, reward ``[N]`` and
+    terminated ``[N]``."""
+    g_obs, g_rew = np.asarray(g_obs, np.float64), np.asarray(g_rew, np.float64)
+    g_term = np.asarray(g_term, bool)
+    diff = np.abs(np.asarray(p_obs, np.float64) - g_obs)
+    return StepParity(
+        obs_abs=diff.max(-1),
+        obs_rel=(diff / np.maximum(1.0, np.abs(g_obs))).max(-1),
+        reward_rel=np.abs(np.asarray(p_rew) - g_rew) / np.maximum(1, np.abs(g_rew)),
+        terminated_equal=np.asarray(p_term, bool) == g_term,
+        gym_obs=g_obs,
+        gym_terminated=g_term,
+    )
+
+
 def step_parity(name: str, states: np.ndarray, actions: np.ndarray) -> StepParity:
     """Steps the port (vmapped, one call) and gymnasium once from each state.
 
     Args:
       name: environment name.
       states: ``[N, d_phys]`` physical states (``pipeline_state`` layout).
-      actions: ``[N, 1]`` float torques (Pendulum) or ``[N]`` ints (CartPole).
+      actions: ``[N, a]`` floats (continuous) or ``[N]`` ints (discrete).
 
     Returns:
       A ``StepParity`` of per-state differences.
@@ -94,24 +96,59 @@ def step_parity(name: str, states: np.ndarray, actions: np.ndarray) -> StepParit
         gym_env.unwrapped.state = np.asarray(s, np.float64)
         if hasattr(gym_env.unwrapped, "steps_beyond_terminated"):
             gym_env.unwrapped.steps_beyond_terminated = None
-        o, r, term, _, _ = gym_env.step(_gym_action(name, a))
+        o, r, term, _, _ = gym_env.step(_gym_action(env, a))
         g_obs.append(o)
         g_rew.append(r)
         g_term.append(term)
     gym_env.close()
-    g_obs, g_rew = np.asarray(g_obs, np.float64), np.asarray(g_rew, np.float64)
-    g_term = np.asarray(g_term, bool)
-    p_obs = np.asarray(port.obs, np.float64)
-    diff = np.abs(p_obs - g_obs)
     p_term = np.asarray(port.done) > 0
-    return StepParity(
-        obs_abs=diff.max(-1),
-        obs_rel=(diff / np.maximum(1.0, np.abs(g_obs))).max(-1),
-        reward_rel=np.abs(np.asarray(port.reward) - g_rew) / np.maximum(1, np.abs(g_rew)),
-        terminated_equal=p_term == g_term,
-        gym_obs=g_obs,
-        gym_terminated=g_term,
-    )
+    return _parity(port.obs, port.reward, p_term, g_obs, g_rew, g_term)
+
+
+def resynced_parity(name: str, seed: int, steps: int) -> StepParity:
+    """Random play in the port, each step replayed in gymnasium from the port's state.
+
+    The port plays ``spec.random_actions`` from its own resets, episode after episode
+    (each ends at termination or at the spec's time limit), for ``steps`` steps in all.
+    Before every step the port's ``pipeline_state`` is copied into the original
+    (``env.unwrapped.state``, float64) and both take the same action, so each step is
+    compared from the same state along trajectories the port really visits, with no
+    drift carried over.
+
+    Args:
+      name: environment name (one with a gymnasium original).
+      seed: seeds the actions, the port's resets and gymnasium's.
+      steps: total steps over all episodes.
+
+    Returns:
+      A ``StepParity`` with one row per step (``[steps]``).
+    """
+    spec = jenvs.get_spec(name)
+    env = jenvs.make(name)
+    rng = np.random.default_rng(seed)
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    key = jax.random.key(seed)
+    gym_env = make_gymnasium(name, time_limit=False)
+    actions = spec.random_actions(rng, steps)
+    rows = {k: [] for k in ("p_obs", "p_rew", "p_term", "g_obs", "g_rew", "g_term")}
+    state, t, episode = None, 0, 0
+    for a in actions:
+        if state is None:
+            key, sub = jax.random.split(key)
+            state, t = reset(sub), 0
+            gym_env.reset(seed=seed + episode)
+            episode += 1
+        gym_env.unwrapped.state = np.asarray(state.pipeline_state, np.float64)
+        if hasattr(gym_env.unwrapped, "steps_beyond_terminated"):
+            gym_env.unwrapped.steps_beyond_terminated = None
+        o, r, term, _, _ = gym_env.step(_gym_action(env, a))
+        state, t = step(state, jnp.asarray(a)), t + 1
+        for k, v in zip(rows, (state.obs, state.reward, state.done > 0, o, r, term)):
+            rows[k].append(np.asarray(v))
+        if bool(state.done) or t == spec.time_limit:
+            state = None
+    gym_env.close()
+    return _parity(*rows.values())
 
 
 def episode_parity(
@@ -136,12 +173,9 @@ def episode_parity(
     gym_env.unwrapped.state = np.asarray(state.pipeline_state, np.float64)
     diffs = []
     for _ in range(steps):
-        if name == "Pendulum-v1":
-            a = rng.uniform(-2, 2, size=(1,)).astype(np.float32)
-        else:
-            a = np.int32(rng.integers(2))
+        a = jenvs.get_spec(name).random_actions(rng, 1)[0]
         state = step(state, jnp.asarray(a))
-        o, _, term, _, _ = gym_env.step(_gym_action(name, a))
+        o, _, term, _, _ = gym_env.step(_gym_action(env, a))
         diffs.append(float(np.abs(np.asarray(state.obs, np.float64) - o).max()))
         if term or bool(state.done):
             break
@@ -186,15 +220,16 @@ def run_episodes(
     Returns:
       ``Episodes`` with each episode's observations, actions, rewards and flags.
     """
+    env = jenvs.make(name)
     gym_envs = [make_gymnasium(name) for _ in range(episodes)]
     obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(gym_envs)])
-    limit = max_steps or jenvs.TIME_LIMITS[name]
+    limit = max_steps or jenvs.get_spec(name).time_limit
     traj = [dict(o=[ob], a=[], r=[], te=[], tr=[]) for ob in obs]
     active = np.ones(episodes, bool)
     for t in range(limit):
         acts = np.asarray(policy(obs.astype(np.float32)))
         for i in np.nonzero(active)[0]:
-            o, r, te, tr, _ = gym_envs[i].step(_gym_action(name, acts[i]))
+            o, r, te, tr, _ = gym_envs[i].step(_gym_action(env, acts[i]))
             tr = tr or (t + 1 == limit)
             d = traj[i]
             d["o"].append(o)
@@ -223,3 +258,30 @@ def evaluate_policy(
 ) -> np.ndarray:
     """Returns ``[episodes]`` true returns of ``policy`` in the gymnasium original."""
     return run_episodes(name, policy, episodes, seed).returns
+
+
+def as_numpy_policy(
+    policy: Callable[..., jax.Array], params, key: jax.Array | None = None
+) -> Policy:
+    """A host callable ``np obs [N, d] -> np actions`` from a pure JAX policy.
+
+    Args:
+      policy: ``policy(params, obs [N, d]) -> actions`` (greedy), or with ``key``
+        ``policy(params, obs, key)`` (sampled); pass it jitted (one jitted function
+        for many parameter sets compiles once).
+      params: the policy's parameters (put on the device once).
+      key: None for a greedy policy; else the first key of the stream a stochastic
+        policy draws from, split on the host at each call (the only mutable state).
+    """
+    params = jax.tree.map(jnp.asarray, jax.device_get(params))
+    fn = policy
+    stream = [key]
+
+    def numpy_policy(obs: np.ndarray) -> np.ndarray:
+        obs = jnp.asarray(np.asarray(obs, np.float32))
+        if stream[0] is None:
+            return np.asarray(fn(params, obs))
+        stream[0], sub = jax.random.split(stream[0])
+        return np.asarray(fn(params, obs, sub))
+
+    return numpy_policy

@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import Env, State
 from flax import struct
+
+from envs.actions import continuous_action
+from envs.spec import EnvSpec, IRLDefaults
 
 
 @struct.dataclass
@@ -88,16 +92,7 @@ class Pendulum(Env):
         return State(pipeline_state=state, obs=_obs(state), reward=zero, done=zero)
 
     def step(self, state: State, action: jax.Array) -> State:
-        action = jnp.asarray(action)
-        if action.shape != (1,):
-            raise ValueError(
-                f"Pendulum-v1 expects an action of shape (1,) (a torque), got shape "
-                f"{action.shape}; batch with VmapWrapper/envs.make(batch_size=...)."
-            )
-        if not jnp.issubdtype(action.dtype, jnp.floating):
-            raise TypeError(
-                f"Pendulum-v1 expects a float action, got dtype {action.dtype}."
-            )
+        action = continuous_action(self.name, action, "a torque")
         new, reward = _dynamics(
             self.params, state.pipeline_state, action.astype(jnp.float32)
         )
@@ -119,3 +114,74 @@ class Pendulum(Env):
     @property
     def backend(self) -> str:
         return "jax"
+
+
+# ------------------------------------------------------------------------------ spec
+def state_reward(obs: jax.Array) -> jax.Array:
+    """``-(th^2 + 0.1 thdot^2)`` of observations ``[..., 3]``: gymnasium's cost without
+    the action term (at most 0.004)."""
+    th = angle_normalize(jnp.arctan2(obs[..., 1], obs[..., 0]))
+    return -(th**2 + 0.1 * obs[..., 2] ** 2)
+
+
+def transition_reward(obs: jax.Array, action: jax.Array, next_obs: jax.Array) -> jax.Array:
+    """gymnasium's reward of ``(obs [..., 3], torque [..., 1], next_obs)``."""
+    u = jnp.clip(jnp.asarray(action, jnp.float32), -2.0, 2.0)[..., 0]
+    th = angle_normalize(jnp.arctan2(obs[..., 1], obs[..., 0]))
+    return -(th**2 + 0.1 * obs[..., 2] ** 2 + 0.001 * u**2)
+
+
+def _phys_to_obs(phys: np.ndarray) -> np.ndarray:
+    th, thdot = phys[..., 0], phys[..., 1]
+    return np.stack([np.cos(th), np.sin(th), thdot], -1)
+
+
+def _obs_to_phys(obs: np.ndarray) -> np.ndarray:
+    return np.stack([np.arctan2(obs[..., 1], obs[..., 0]), obs[..., 2]], -1)
+
+
+def energy_swing_up(obs: np.ndarray) -> np.ndarray:
+    """Energy-shaping swing-up, PD balance near the top (not PPO; about -149).
+
+    Below ``cos th = 0.85`` full torque pumps the energy ``0.5 thdot^2 + 15 (cos th -
+    1)`` (0 upright at rest; ``3g / 2l = 15``) toward 0; above it ``u = -(10 th + 2
+    thdot)``. Observations ``[N, 3]`` (numpy) to torques ``[N, 1]``.
+    """
+    c, s, w = obs[:, 0], obs[:, 1], obs[:, 2]
+    th = np.arctan2(s, c)
+    pump = -w * (0.5 * w**2 + 15.0 * (c - 1.0))
+    u = np.where(c > 0.85, -(10.0 * th + 2.0 * w), np.where(pump >= 0, 2.0, -2.0))
+    return np.clip(u, -2.0, 2.0).astype(np.float32)[:, None]
+
+
+SPEC = EnvSpec(
+    name="Pendulum-v1",
+    make=Pendulum,
+    time_limit=Pendulum.max_episode_steps,
+    gym_id="Pendulum-v1",
+    sample_actions=lambda rng, n: rng.uniform(-2, 2, (n, 1)).astype(np.float32),
+    transition_reward=transition_reward,
+    state_reward=state_reward,
+    grid_ranges=((-np.pi, np.pi), (-8.0, 8.0)),
+    grid_points=64,
+    slice_axes=(0, 1),
+    slice_labels=("theta", "theta_dot"),
+    phys_to_obs=_phys_to_obs,
+    obs_to_phys=_obs_to_phys,
+    # 16 envs x 256 steps x 200 updates (8.2e5 steps), 10 epochs of 8 minibatches,
+    # gamma 0.97 (rl-zoo: 0.9; longer horizons plan better swing-ups), lr 1e-3 annealed,
+    # entropy 0.01 (without it some seeds collapse their std in a -600 basin), reward x
+    # 0.1, observation normalisation: about -150 (value iteration on a fine grid gives
+    # about -137 over random starts).
+    ppo=dict(
+        num_envs=16, num_steps=256, num_updates=200, update_epochs=10,
+        num_minibatches=8, gamma=0.97, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01,
+        lr=1e-3, anneal_lr=True, normalize_obs=True, reward_scale=0.1,
+    ),
+    # The report's settings (METHOD.md section 5).
+    irl=IRLDefaults(
+        demo_episodes=200, demo_steps=200, k_candidates=(2, 3, 4, 5), bandit_trials=20,
+        epochs=15, ppo_updates=10,
+    ),
+    scripted_policy=energy_swing_up,
+)

@@ -6,24 +6,35 @@ The public API (see README.md):
   ``init_rbf_info``, ``init_poly``, ``WIDTH_METHODS``.
 - The reward (pure JAX): ``reward``, ``features``, ``rbf_features``, ``poly_features``,
   ``RBFParams``, ``PolyParams``, ``pad_rbf``, the Flax module ``RBFReward``, and
-  ``load_reward`` for a trained run's reward.
+  ``load_reward`` for a trained run's reward; reward families ``RewardFamily``,
+  ``RBF``, ``POLY`` (``jaxirl.families``).
 - The IRL loop (pure JAX): ``make_irl``, ``IRLState``, ``StaticConfig``,
   ``make_hparams``; PPO: ``make_ppo``, ``PPOConfig``, ``default_config``.
+- The pipeline (host loop over the jitted step): ``RunConfig``, ``jaxirl.pipeline``
+  (``run_epochs``, ``train_fresh``, ``evaluate_policies``), ``jaxirl.runs`` (``run``,
+  ``sweep``).
 - Evaluation: ``epic_distance``.
+
+Importing it imports ``envs`` first, whose ``_process`` module holds the toolkit's only
+process-wide side effects (an XLA flag, brax's import message).
 """
 
-import envs  # noqa: F401  (first: it silences brax's MJX import message)
+import envs  # noqa: F401  (first: envs/_process.py, the process-wide side effects)
 from jaxirl.bandit import BanditResult, select_k
 from jaxirl.checkpoint import load_reward, load_reward_params
 from jaxirl.config import Hparams, StaticConfig, make_hparams
 from jaxirl.epic import epic_distance
+from jaxirl.families import POLY, RBF, RewardFamily
 from jaxirl.features import poly_features, rbf_features
 from jaxirl.irl import IRLState, make_irl
 from jaxirl.ppo import PPOConfig, default_config, make_ppo
 from jaxirl.reward import PolyParams, RBFParams, RBFReward, features, pad_rbf, reward
+from jaxirl.run_config import RunConfig
 from jaxirl.widths import WIDTH_METHODS, init_poly, init_rbf, init_rbf_info
 
 __all__ = [
+    "POLY",
+    "RBF",
     "WIDTH_METHODS",
     "BanditResult",
     "Hparams",
@@ -32,6 +43,8 @@ __all__ = [
     "PolyParams",
     "RBFParams",
     "RBFReward",
+    "RewardFamily",
+    "RunConfig",
     "StaticConfig",
     "default_config",
     "epic_distance",

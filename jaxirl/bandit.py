@@ -27,7 +27,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics import silhouette_score
 from threadpoolctl import threadpool_limits
 
-from jaxirl import widths as _widths
+from jaxirl import clustering
 from jaxirl.checks import (
     check_candidates,
     check_k,
@@ -98,6 +98,66 @@ class BanditResult:
         return out
 
 
+def _check_bandit_args(
+    x: np.ndarray, candidates: Iterable[int], trials: int, subsample: int
+) -> tuple[int, ...]:
+    """Validates ``select_k``'s arms, trials and subsample size; returns the arms."""
+    arms = check_candidates(candidates)
+    n_distinct = n_distinct_rows(x)
+    for k in arms:
+        check_k(k, n_distinct)
+    if not is_int(trials):
+        raise ValueError(f"trials must be an integer; got {trials!r}")
+    if trials < len(arms):
+        raise ValueError(
+            f"trials={trials} < {len(arms)} candidates: each arm is pulled once "
+            "first, so trials must be >= len(candidates)"
+        )
+    if int(subsample) <= max(arms):
+        raise ValueError(
+            f"subsample must exceed the largest candidate K={max(arms)}; got "
+            f"{subsample}"
+        )
+    return arms
+
+
+def _choose_arm(t: int, sums: np.ndarray, counts: np.ndarray) -> tuple[int, float]:
+    """The arm of pull ``t + 1`` (``t`` pulls done) and its UCB value.
+
+    The first ``n_arms`` pulls go round-robin (UCB ``inf``); then the arm maximising
+    ``mean_i + sqrt(2 ln t / n_i)`` (ties: the first).
+    """
+    if t < sums.shape[0]:
+        return t, math.inf
+    values = sums / counts + np.sqrt(2.0 * math.log(t) / counts)
+    arm = int(np.argmax(values))
+    return arm, float(values[arm])
+
+
+def _pull(
+    z: np.ndarray,
+    k: int,
+    rng: np.random.Generator,
+    m: int,
+    n_init: int,
+    score_fn: ScoreFn,
+) -> float:
+    """One pull of arm ``k``: a bootstrap of ``m`` rows of ``z``, KMeans, its score.
+
+    Draws from ``rng`` the ``m`` row indices, then the KMeans seed.
+    """
+    idx = rng.integers(0, z.shape[0], size=m)
+    km_seed = int(rng.integers(0, 2**31 - 1))
+    zs = z[idx]
+    with warnings.catch_warnings():
+        # A bootstrap draw may hold fewer distinct points than K; the
+        # degenerate labels then score low, which is the intended outcome.
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        _, labels = clustering.kmeans_fit(zs, k, km_seed, n_init=n_init)
+    with threadpool_limits(limits=clustering.SKLEARN_THREADS):
+        return float(score_fn(zs, labels))
+
+
 def select_k(
     states: np.ndarray,
     candidates: Iterable[int],
@@ -131,51 +191,20 @@ def select_k(
             ``trials < len(candidates)``, ``subsample <= max(candidates)``.
     """
     x = check_states(states)
-    arms = check_candidates(candidates)
-    n_distinct = n_distinct_rows(x)
-    for k in arms:
-        check_k(k, n_distinct)
-    if not is_int(trials):
-        raise ValueError(f"trials must be an integer; got {trials!r}")
-    if trials < len(arms):
-        raise ValueError(
-            f"trials={trials} < {len(arms)} candidates: each arm is pulled once "
-            "first, so trials must be >= len(candidates)"
-        )
-    if int(subsample) <= max(arms):
-        raise ValueError(
-            f"subsample must exceed the largest candidate K={max(arms)}; got "
-            f"{subsample}"
-        )
+    arms = _check_bandit_args(x, candidates, trials, subsample)
     std = fit_standardiser(x) if standardiser is None else standardiser
     z = (x - np.asarray(std.mean)) / np.asarray(std.std)
     m = min(x.shape[0], int(subsample))
     rng = np.random.default_rng(seed)
 
-    n_arms = len(arms)
-    sums = np.zeros(n_arms)
-    counts = np.zeros(n_arms, dtype=np.int64)
+    sums = np.zeros(len(arms))
+    counts = np.zeros(len(arms), dtype=np.int64)
     pulls: list[int] = []
     scores: list[float] = []
     ucbs: list[float] = []
     for t in range(int(trials)):
-        if t < n_arms:
-            arm, ucb = t, math.inf
-        else:
-            # t pulls done so far; UCB1 bonus sqrt(2 ln t / n_i).
-            values = sums / counts + np.sqrt(2.0 * math.log(t) / counts)
-            arm = int(np.argmax(values))
-            ucb = float(values[arm])
-        idx = rng.integers(0, x.shape[0], size=m)
-        km_seed = int(rng.integers(0, 2**31 - 1))
-        zs = z[idx]
-        with warnings.catch_warnings():
-            # A bootstrap draw may hold fewer distinct points than K; the
-            # degenerate labels then score low, which is the intended outcome.
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            _, labels = _widths.kmeans_fit(zs, arms[arm], km_seed, n_init=n_init)
-        with threadpool_limits(limits=_widths.SKLEARN_THREADS):
-            score = float(score_fn(zs, labels))
+        arm, ucb = _choose_arm(t, sums, counts)
+        score = _pull(z, arms[arm], rng, m, n_init, score_fn)
         sums[arm] += score
         counts[arm] += 1
         pulls.append(arms[arm])

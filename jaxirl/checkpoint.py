@@ -17,6 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
+from jaxirl.families import family_of, get_family
+from jaxirl.reward import reward
+
 
 class CheckpointError(ValueError):
     """A checkpoint or saved reward that cannot be read back into the expected shape."""
@@ -113,47 +116,16 @@ REWARD_FILE = "reward.msgpack"
 REWARD_META = "reward.json"
 
 
-def _reward_template(meta: dict):
-    from jaxirl.features import Standardiser, poly_dim
-    from jaxirl.reward import PolyParams, RBFParams
-
-    d = int(meta["state_dim"])
-    f32 = jnp.float32
-    std = Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32))
-    if meta["kind"] == "rbf":
-        k = int(meta["k_max"])
-        return RBFParams(
-            centres=jnp.zeros((k, d), f32),
-            log_widths=jnp.zeros((k,), f32),
-            log_chol=jnp.zeros((k, d, d), f32),
-            weights=jnp.zeros((k,), f32),
-            bias=jnp.zeros((), f32),
-            mask=jnp.zeros((k,), f32),
-            standardiser=std,
-        )
-    if meta["kind"] == "poly":
-        return PolyParams(
-            weights=jnp.zeros((poly_dim(d),), f32), bias=jnp.zeros((), f32), standardiser=std
-        )
-    raise CheckpointError(f"unknown reward kind {meta['kind']!r}")
-
-
 def save_reward(run_dir: str | os.PathLike, params, extra: dict | None = None) -> None:
-    """Saves reward parameters (and what is needed to rebuild their shapes)."""
-    from jaxirl.reward import RBFParams, state_dim
-
-    meta = {
-        "kind": "rbf" if isinstance(params, RBFParams) else "poly",
-        "state_dim": state_dim(params),
-        "k_max": int(params.weights.shape[0]),
-        **(extra or {}),
-    }
+    """Saves reward parameters and the family's ``meta`` (what rebuilds their shapes)."""
+    family = family_of(params)
+    meta = {"kind": family.name, **family.meta(params), **(extra or {})}
     save(os.path.join(run_dir, REWARD_FILE), params)
     atomic_write_json(os.path.join(run_dir, REWARD_META), meta)
 
 
 def load_reward_params(run_dir: str | os.PathLike):
-    """The reward parameters saved in ``run_dir`` (``RBFParams`` or ``PolyParams``)."""
+    """The reward parameters saved in ``run_dir`` (its family's parameter pytree)."""
     meta_path = os.path.join(run_dir, REWARD_META)
     try:
         with open(meta_path) as f:
@@ -162,9 +134,11 @@ def load_reward_params(run_dir: str | os.PathLike):
         raise CheckpointError(f"{meta_path}: no saved reward in {run_dir}") from None
     except json.JSONDecodeError as e:
         raise CheckpointError(f"{meta_path}: not valid JSON ({e})") from None
-    return load(
-        os.path.join(run_dir, REWARD_FILE), _reward_template(meta), f"reward in {run_dir}"
-    )
+    try:
+        template = get_family(meta["kind"]).template(meta)
+    except (KeyError, ValueError, TypeError) as e:
+        raise CheckpointError(f"{meta_path}: cannot rebuild the reward ({e})") from None
+    return load(os.path.join(run_dir, REWARD_FILE), template, f"reward in {run_dir}")
 
 
 def load_reward(run_dir: str | os.PathLike):
@@ -174,8 +148,6 @@ def load_reward(run_dir: str | os.PathLike):
       ``reward_fn(obs [..., d]) -> [...]``, pure JAX (usable under ``jit``, ``grad``
       and ``vmap``); the parameters are closed over.
     """
-    from jaxirl.reward import reward
-
     params = load_reward_params(run_dir)
 
     def reward_fn(obs):

@@ -1,8 +1,7 @@
 """IRL run configuration: static settings (shapes, loop lengths) and traced hparams.
 
 ``StaticConfig`` is frozen and hashable: whatever fixes shapes or loop lengths, closed
-over by ``make_irl`` (the feature kind, RBF or polynomial, is the reward parameters'
-type). ``Hparams`` is a pytree of scalars, carried in the IRL state, so a
+over by ``make_irl`` (beside the reward family, chosen there). ``Hparams`` is a pytree of scalars, carried in the IRL state, so a
 sweep can vmap over it. Both round-trip through plain dicts for the run directory.
 """
 
@@ -16,22 +15,21 @@ import numpy as np
 
 from jaxirl import ppo
 
+
 @dataclasses.dataclass(frozen=True)
 class StaticConfig:
     """What fixes shapes and loop lengths of one compiled ``irl_step``.
 
     Attributes:
-      env_name: environment name (``envs.ENV_NAMES``).
+      env_name: a registered environment name (``envs.env_names()``).
       ppo: PPO settings of one IRL epoch (warm-started each epoch).
       rollout_envs: environments ``B`` of each epoch's evaluation rollout.
       rollout_steps: steps ``T`` of that rollout, from fresh resets; only each env's
         first episode counts (matching demonstrations, which start at reset).
     """
 
-    env_name: str = "CartPole-v1"
-    ppo: ppo.PPOConfig = dataclasses.field(
-        default_factory=lambda: ppo.default_config("CartPole-v1", warm_start=True)
-    )
+    env_name: str
+    ppo: ppo.PPOConfig
     rollout_envs: int = 32
     rollout_steps: int = 200
 

@@ -22,7 +22,8 @@ termination or truncation and has none before its last step.
 ``load_demos`` reads with ``allow_pickle=False`` and validates everything, raising
 ``DemosError`` (a ``ValueError``) with a one-line message that names the file and the
 field. ``save_demos`` validates too and writes atomically (a temporary file in the same
-directory, then ``os.replace``).
+directory, then ``os.replace``). The checks (``validate``), the field list, the format
+version and ``DemosError`` live in ``jaxirl.demos_validation`` and are re-exported here.
 """
 
 from __future__ import annotations
@@ -36,76 +37,19 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from jaxirl.checkpoint import atomic_write_bytes
-
-FORMAT_VERSION = 1
-ARRAY_FIELDS = (
-    "observations",
-    "actions",
-    "rewards",
-    "terminations",
-    "truncations",
-    "episode_starts",
-    "episode_lengths",
+from jaxirl.types import Demonstrations
+from jaxirl.demos_validation import (
+    ARRAY_FIELDS,
+    FORMAT_VERSION,
+    REQUIRED_METADATA,  # noqa: F401  (re-exported: ``demos.REQUIRED_METADATA``)
+    DemosError,
+    check_dtype,
+    episode_starts_for,
+    validate,
 )
-REQUIRED_METADATA = ("environment", "format_version")
 
-
-class DemosError(ValueError):
-    """A demonstrations file or structure is missing, unreadable or inconsistent."""
-
-
-class Demonstrations(NamedTuple):
-    """Concatenated expert episodes (see the module docstring for the layout).
-
-    Attributes:
-      observations: ``[N + E, d]`` float32, each episode's final observation included.
-      actions: ``[N]`` int64 (discrete) or ``[N, a]`` float32.
-      rewards: ``[N]`` float64 true rewards.
-      terminations: ``[N]`` bool.
-      truncations: ``[N]`` bool.
-      episode_starts: ``[E]`` int64 offsets into ``observations``.
-      episode_lengths: ``[E]`` int64 transitions per episode ``T_i``.
-      metadata: JSON-serialisable dict; ``environment`` and ``format_version`` at
-        least; ``from_episodes`` / the experts CLI add ``seed``,
-        ``expert_mean_return``, ``expert_std_return``.
-    """
-
-    observations: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    terminations: np.ndarray
-    truncations: np.ndarray
-    episode_starts: np.ndarray
-    episode_lengths: np.ndarray
-    metadata: dict
-
-    @property
-    def num_episodes(self) -> int:
-        return int(self.episode_lengths.shape[0])
-
-    @property
-    def num_transitions(self) -> int:
-        return int(self.actions.shape[0])
-
-    @property
-    def returns(self) -> np.ndarray:
-        """``[E]`` undiscounted return of each episode."""
-        ends = np.cumsum(self.episode_lengths)
-        sums = np.add.reduceat(self.rewards, ends - self.episode_lengths)
-        return np.where(self.episode_lengths > 0, sums, 0.0)
-
-    def episode(self, i: int) -> dict[str, np.ndarray]:
-        """Episode ``i``: observations ``[T_i + 1, d]``, the other fields ``[T_i]``."""
-        t0 = int(self.episode_starts[i]) - i
-        n = int(self.episode_lengths[i])
-        o0 = int(self.episode_starts[i])
-        return {
-            "observations": self.observations[o0 : o0 + n + 1],
-            "actions": self.actions[t0 : t0 + n],
-            "rewards": self.rewards[t0 : t0 + n],
-            "terminations": self.terminations[t0 : t0 + n],
-            "truncations": self.truncations[t0 : t0 + n],
-        }
+# What a file holds: the array fields and the JSON metadata string.
+_FILE_FIELDS = (*ARRAY_FIELDS, "metadata")
 
 
 # --------------------------------------------------------------------------- building
@@ -132,7 +76,7 @@ def from_episodes(episodes: Any, metadata: dict) -> Demonstrations:
     else:
         actions = actions.astype(np.float32)
     rewards = np.concatenate([np.asarray(r, np.float64) for r in episodes.rewards])
-    starts = np.concatenate([[0], np.cumsum(lengths + 1)[:-1]]).astype(np.int64)
+    starts = episode_starts_for(lengths).astype(np.int64)
     meta = dict(metadata)
     meta["format_version"] = FORMAT_VERSION
     returns = np.array([np.sum(r) for r in episodes.rewards], np.float64)
@@ -188,190 +132,6 @@ def transition_obs_index(demos: Demonstrations) -> np.ndarray:
     return np.arange(demos.num_transitions, dtype=np.int64) + episode_of
 
 
-# --------------------------------------------------------------------------- validation
-def _first_bad(a: np.ndarray) -> tuple[int, ...]:
-    bad = np.argwhere(~np.isfinite(a))[0]
-    return tuple(int(i) for i in bad)
-
-
-def _check_finite(source: str, field: str, a: np.ndarray) -> None:
-    if np.issubdtype(a.dtype, np.floating) and not np.isfinite(a).all():
-        idx = _first_bad(a)
-        value = a[idx]
-        raise DemosError(
-            f"{source}: field '{field}' has a non-finite value ({value}) at index "
-            f"{list(idx)} ({int((~np.isfinite(a)).sum())} bad values in all)"
-        )
-
-
-def _check_dtype(source: str, field: str, a: np.ndarray) -> None:
-    kind = a.dtype.kind
-    if kind == "O":
-        raise DemosError(f"{source}: field '{field}' is an object array; not allowed")
-    allowed = {
-        "observations": "f",
-        "actions": "fiu",
-        "rewards": "f",
-        "terminations": "b",
-        "truncations": "b",
-        "episode_starts": "iu",
-        "episode_lengths": "iu",
-    }[field]
-    names = {"f": "floating", "i": "integer", "u": "integer", "b": "bool"}
-    if kind not in allowed:
-        want = " or ".join(dict.fromkeys(names[k] for k in allowed))
-        raise DemosError(
-            f"{source}: field '{field}' has dtype {a.dtype}, expected {want}"
-        )
-
-
-def _env_sizes(env_name: str) -> tuple[int, bool, int]:
-    import envs  # the port only (brax); imported lazily, I/O code needs it rarely
-
-    if env_name not in envs.ENV_NAMES:
-        raise DemosError(
-            f"unknown environment {env_name!r}; known: {', '.join(envs.ENV_NAMES)}"
-        )
-    env = envs.make(env_name)
-    return int(env.observation_size), bool(env.discrete_actions), int(env.action_size)
-
-
-def validate(
-    demos: Demonstrations, source: str = "demonstrations", env_name: str | None = None
-) -> Demonstrations:
-    """Checks dtypes, shapes, episode boundaries, finiteness and metadata.
-
-    Args:
-      demos: the structure to check.
-      source: what to call it in messages (the file name when loading).
-      env_name: when given, also check the state dimension and action space against
-        that environment and the recorded ``metadata["environment"]``.
-
-    Returns:
-      ``demos`` unchanged.
-
-    Raises:
-      DemosError: naming ``source`` and the offending field.
-    """
-    for field in ARRAY_FIELDS:
-        a = getattr(demos, field)
-        if not isinstance(a, np.ndarray):
-            raise DemosError(f"{source}: field '{field}' is not a numpy array")
-        _check_dtype(source, field, a)
-    obs, act = demos.observations, demos.actions
-    if obs.ndim != 2 or obs.shape[1] < 1:
-        raise DemosError(
-            f"{source}: field 'observations' must have shape [N + E, d], "
-            f"got {obs.shape}"
-        )
-    for field in ("episode_starts", "episode_lengths"):
-        if getattr(demos, field).ndim != 1:
-            raise DemosError(f"{source}: field '{field}' must be 1-D")
-    lengths, starts = demos.episode_lengths, demos.episode_starts
-    n_ep = lengths.shape[0]
-    if n_ep < 1:
-        raise DemosError(f"{source}: field 'episode_lengths' is empty (no episodes)")
-    if starts.shape[0] != n_ep:
-        raise DemosError(
-            f"{source}: field 'episode_starts' has {starts.shape[0]} entries, "
-            f"'episode_lengths' {n_ep}"
-        )
-    if (lengths < 1).any():
-        i = int(np.argmax(lengths < 1))
-        raise DemosError(
-            f"{source}: field 'episode_lengths' has a length < 1 at episode {i}"
-        )
-    n = int(lengths.sum())
-    if act.ndim not in (1, 2) or act.shape[0] != n:
-        raise DemosError(
-            f"{source}: field 'actions' has shape {act.shape}, expected [{n}] or "
-            f"[{n}, a] (sum of episode_lengths)"
-        )
-    for field in ("rewards", "terminations", "truncations"):
-        a = getattr(demos, field)
-        if a.shape != (n,):
-            raise DemosError(
-                f"{source}: field '{field}' has shape {a.shape}, expected ({n},) "
-                f"(sum of episode_lengths)"
-            )
-    if obs.shape[0] != n + n_ep:
-        raise DemosError(
-            f"{source}: field 'observations' has {obs.shape[0]} rows, expected "
-            f"{n + n_ep} (transitions + one final observation per episode)"
-        )
-    expected_starts = np.concatenate([[0], np.cumsum(lengths + 1)[:-1]])
-    if not np.array_equal(starts, expected_starts):
-        i = int(np.argmax(starts != expected_starts))
-        raise DemosError(
-            f"{source}: field 'episode_starts' is inconsistent with 'episode_lengths' "
-            f"at episode {i} (got {int(starts[i])}, expected {int(expected_starts[i])})"
-        )
-    for field in ("observations", "actions", "rewards"):
-        _check_finite(source, field, getattr(demos, field))
-    term, trunc = demos.terminations, demos.truncations
-    if (term & trunc).any():
-        i = int(np.argmax(term & trunc))
-        raise DemosError(
-            f"{source}: fields 'terminations'/'truncations' are both set at index {i}"
-        )
-    last = np.cumsum(lengths) - 1
-    ended = term | trunc
-    if not ended[last].all():
-        i = int(np.argmax(~ended[last]))
-        raise DemosError(
-            f"{source}: field 'terminations'/'truncations': episode {i} does not end "
-            f"with a termination or truncation"
-        )
-    if ended.sum() != n_ep:
-        i = int(np.argmax(ended & ~np.isin(np.arange(n), last)))
-        raise DemosError(
-            f"{source}: field 'terminations'/'truncations' set at index {i}, before "
-            f"its episode's last step (episode_lengths disagree)"
-        )
-    meta = demos.metadata
-    if not isinstance(meta, dict):
-        raise DemosError(f"{source}: field 'metadata' is not a dict")
-    for k in REQUIRED_METADATA:
-        if k not in meta:
-            raise DemosError(f"{source}: field 'metadata' lacks the key '{k}'")
-    if not isinstance(meta["format_version"], int) or not (
-        1 <= meta["format_version"] <= FORMAT_VERSION
-    ):
-        raise DemosError(
-            f"{source}: field 'metadata': unsupported format_version "
-            f"{meta['format_version']!r} (this reader knows 1..{FORMAT_VERSION})"
-        )
-    if env_name is not None:
-        if meta["environment"] != env_name:
-            raise DemosError(
-                f"{source}: field 'metadata': recorded for environment "
-                f"{meta['environment']!r}, expected {env_name!r}"
-            )
-        obs_size, discrete, action_size = _env_sizes(env_name)
-        if obs.shape[1] != obs_size:
-            raise DemosError(
-                f"{source}: field 'observations' has state dimension {obs.shape[1]}, "
-                f"but {env_name} observations have {obs_size}"
-            )
-        if discrete:
-            if act.ndim != 1 or act.dtype.kind not in "iu":
-                raise DemosError(
-                    f"{source}: field 'actions' must be [N] integers for {env_name}, "
-                    f"got shape {act.shape} dtype {act.dtype}"
-                )
-            if act.size and (act.min() < 0 or act.max() >= action_size):
-                raise DemosError(
-                    f"{source}: field 'actions' has values outside "
-                    f"[0, {action_size}) for {env_name}"
-                )
-        elif act.ndim != 2 or act.shape[1] != action_size or act.dtype.kind != "f":
-            raise DemosError(
-                f"{source}: field 'actions' must be [N, {action_size}] floats for "
-                f"{env_name}, got shape {act.shape} dtype {act.dtype}"
-            )
-    return demos
-
-
 # --------------------------------------------------------------------------- I/O
 def save_demos(path: str | os.PathLike, demos: Demonstrations) -> None:
     """Validates ``demos`` and writes them to ``path`` (``.npz``) atomically.
@@ -395,6 +155,69 @@ def save_demos(path: str | os.PathLike, demos: Demonstrations) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def _open_npz(path: str) -> np.lib.npyio.NpzFile:
+    """Opens ``path`` with ``allow_pickle=False`` once it is known to be a zip file."""
+    if not os.path.exists(path):
+        raise DemosError(f"{path}: no such demonstrations file")
+    if os.path.isdir(path):
+        raise DemosError(f"{path}: is a directory, not a demonstrations file")
+    if not zipfile.is_zipfile(path):
+        with open(path, "rb") as f:
+            head = f.read(4)
+        if head == b"PK\x03\x04":
+            raise DemosError(
+                f"{path}: truncated or corrupt .npz archive (no zip directory)"
+            )
+        raise DemosError(f"{path}: not an .npz (zip) archive")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise DemosError(f"{path}: unreadable .npz archive: {err}") from err
+
+
+def _read_fields(npz: np.lib.npyio.NpzFile, path: str) -> dict[str, np.ndarray]:
+    """Every field of ``_FILE_FIELDS``, refusing pickled object arrays."""
+    keys = set(npz.files)
+    for field in _FILE_FIELDS:
+        if field not in keys:
+            raise DemosError(f"{path}: missing key '{field}'")
+    arrays = {}
+    for field in _FILE_FIELDS:
+        try:
+            arrays[field] = npz[field]
+        except ValueError as err:
+            if "pickle" in str(err).lower():
+                raise DemosError(
+                    f"{path}: field '{field}' is a pickled object array; "
+                    f"refusing to unpickle (allow_pickle=False)"
+                ) from err
+            raise DemosError(f"{path}: field '{field}' unreadable: {err}") from err
+        except (OSError, EOFError, zipfile.BadZipFile, KeyError) as err:
+            raise DemosError(
+                f"{path}: field '{field}' unreadable (truncated or corrupt file): "
+                f"{err}"
+            ) from err
+        if not isinstance(arrays[field], np.ndarray):  # a member that is not .npy
+            raise DemosError(f"{path}: field '{field}' is not a numpy array (.npy)")
+    return arrays
+
+
+def _parse_metadata(raw_meta: np.ndarray, path: str) -> dict:
+    """The metadata dict from its stored JSON string (a 0-d unicode array)."""
+    if raw_meta.dtype.kind != "U" or raw_meta.shape != ():
+        raise DemosError(
+            f"{path}: field 'metadata' must be a JSON string, got dtype "
+            f"{raw_meta.dtype} shape {raw_meta.shape}"
+        )
+    try:
+        meta = json.loads(str(raw_meta))
+    except json.JSONDecodeError as err:
+        raise DemosError(f"{path}: field 'metadata' is not valid JSON: {err}") from err
+    if not isinstance(meta, dict):
+        raise DemosError(f"{path}: field 'metadata' is not a JSON object")
+    return meta
+
+
 def load_demos(path: str | os.PathLike, env_name: str | None = None) -> Demonstrations:
     """Reads and validates a demonstrations file.
 
@@ -413,62 +236,26 @@ def load_demos(path: str | os.PathLike, env_name: str | None = None) -> Demonstr
         episode boundaries, a state dimension or environment that does not match.
     """
     path = os.fspath(path)
-    if not os.path.exists(path):
-        raise DemosError(f"{path}: no such demonstrations file")
-    if os.path.isdir(path):
-        raise DemosError(f"{path}: is a directory, not a demonstrations file")
-    if not zipfile.is_zipfile(path):
-        with open(path, "rb") as f:
-            head = f.read(4)
-        if head == b"PK\x03\x04":
-            raise DemosError(
-                f"{path}: truncated or corrupt .npz archive (no zip directory)"
-            )
-        raise DemosError(f"{path}: not an .npz (zip) archive")
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise DemosError(f"{path}: unreadable .npz archive: {err}") from err
-    with npz:
-        keys = set(npz.files)
-        for field in (*ARRAY_FIELDS, "metadata"):
-            if field not in keys:
-                raise DemosError(f"{path}: missing key '{field}'")
-        arrays = {}
-        for field in (*ARRAY_FIELDS, "metadata"):
-            try:
-                arrays[field] = npz[field]
-            except ValueError as err:
-                if "pickle" in str(err).lower():
-                    raise DemosError(
-                        f"{path}: field '{field}' is a pickled object array; "
-                        f"refusing to unpickle (allow_pickle=False)"
-                    ) from err
-                raise DemosError(f"{path}: field '{field}' unreadable: {err}") from err
-            except (OSError, EOFError, zipfile.BadZipFile, KeyError) as err:
-                raise DemosError(
-                    f"{path}: field '{field}' unreadable (truncated or corrupt file): "
-                    f"{err}"
-                ) from err
-    raw_meta = arrays.pop("metadata")
-    if raw_meta.dtype.kind != "U" or raw_meta.shape != ():
-        raise DemosError(
-            f"{path}: field 'metadata' must be a JSON string, got dtype "
-            f"{raw_meta.dtype} shape {raw_meta.shape}"
-        )
-    try:
-        meta = json.loads(str(raw_meta))
-    except json.JSONDecodeError as err:
-        raise DemosError(f"{path}: field 'metadata' is not valid JSON: {err}") from err
-    if not isinstance(meta, dict):
-        raise DemosError(f"{path}: field 'metadata' is not a JSON object")
+    with _open_npz(path) as npz:
+        arrays = _read_fields(npz, path)
+    meta = _parse_metadata(arrays.pop("metadata"), path)
     for field, a in arrays.items():
-        _check_dtype(path, field, a)
+        check_dtype(path, field, a)
     arrays["observations"] = arrays["observations"].astype(np.float32, copy=False)
     arrays["episode_starts"] = arrays["episode_starts"].astype(np.int64, copy=False)
     arrays["episode_lengths"] = arrays["episode_lengths"].astype(np.int64, copy=False)
     demos = Demonstrations(metadata=meta, **arrays)
     return validate(demos, path, env_name)
+
+
+class _Episodes(NamedTuple):
+    """Ragged episodes as ``from_episodes`` reads them (``load_minari``'s)."""
+
+    observations: list
+    actions: list
+    rewards: list
+    terminations: list
+    truncations: list
 
 
 def load_minari(dataset_id: str) -> Demonstrations:
@@ -504,14 +291,6 @@ def load_minari(dataset_id: str) -> Demonstrations:
         rew.append(np.asarray(ep.rewards))
         term.append(np.asarray(ep.terminations, bool))
         trunc.append(np.asarray(ep.truncations, bool))
-
-    class _Episodes(NamedTuple):
-        observations: list
-        actions: list
-        rewards: list
-        terminations: list
-        truncations: list
-
     env_id = None
     spec = getattr(dataset, "spec", None)
     env_spec = getattr(spec, "env_spec", None)

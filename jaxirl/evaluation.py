@@ -3,9 +3,9 @@
 Host-side glue around pure functions: Pearson correlation of the learned and the true
 state reward on expert states and on a uniform grid, and the EPIC distance
 (``jaxirl.epic``) on the demonstrations' transitions together with a random policy's
-(``envs.reference.random_transitions``: the expert alone never visits the states where
-seals/CartPole-v0's true reward differs); returns of JAX policies in the
-gymnasium originals come from ``envs.gymnasium_adapter``.
+(``random_transitions``: an expert alone may never visit the states where the true
+reward differs, e.g. when it is 1 on every state the expert keeps to). The true reward,
+the grid and the action sampler come from the environment's spec.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import envs.reference as ref
+import envs
 from jaxirl.epic import epic_distance, pearson
 from jaxirl.reward import RewardParams, reward
 
@@ -28,7 +28,7 @@ def _finite_or_none(x) -> float | None:
 
 
 def reward_agreement(
-    env_name: str,
+    env: str | envs.EnvSpec,
     params: RewardParams,
     expert_obs: np.ndarray,
     transitions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
@@ -39,7 +39,7 @@ def reward_agreement(
     """Correlations and EPIC distance between the learned and the true reward.
 
     Args:
-      env_name: environment name.
+      env: the environment (a name or its spec).
       params: learned reward parameters (a state-only reward ``R(s)``).
       expert_obs: ``[N, d]`` expert states.
       transitions: ``(obs [M, d], actions [M, ...], next_obs [M, d])`` from the
@@ -51,28 +51,30 @@ def reward_agreement(
 
     Returns:
       ``corr_expert``, ``corr_grid`` (Pearson correlations with the true state reward,
-      None where the true reward is constant on those states, as in CartPole-v1) and
-      ``epic`` (None where undefined, same reason, or skipped).
+      None where the true reward is constant on those states or the spec has no state
+      reward or grid) and ``epic`` (None where undefined, same reason, or skipped:
+      no transitions or no ``transition_reward``).
     """
+    spec = envs.get_spec(env)
     rng = np.random.default_rng(seed)
-    grid = jnp.asarray(ref.obs_grid(env_name))
-    x = jnp.asarray(expert_obs)
-    out = {
-        "corr_expert": _finite_or_none(_correlation(env_name, params, x)),
-        "corr_grid": _finite_or_none(_correlation(env_name, params, grid)),
-        "epic": None,
-    }
-    if transitions is not None:
+    out = {"corr_expert": None, "corr_grid": None, "epic": None}
+    if spec.state_reward is not None:
+        x = jnp.asarray(expert_obs)
+        out["corr_expert"] = _finite_or_none(_correlation(spec, params, x))
+        if spec.grid_ranges is not None:
+            grid = jnp.asarray(spec.obs_grid())
+            out["corr_grid"] = _finite_or_none(_correlation(spec, params, grid))
+    if transitions is not None and spec.transition_reward is not None:
         half = max_transitions // 2
-        rand = ref.random_transitions(env_name, 16, -(-half // 16), seed=seed)
+        rand = random_transitions(spec, 16, -(-half // 16), seed=seed)
         parts = []
         for t in (transitions, rand):
             idx = rng.choice(len(t[0]), min(len(t[0]), half), replace=False)
             parts.append([np.asarray(a)[idx] for a in t])
         obs, act, nxt = (jnp.asarray(np.concatenate(z)) for z in zip(*parts))
         cov = obs[rng.choice(len(obs), 512)]
-        cov_a = jnp.asarray(ref.sample_actions(env_name, rng, 512))
-        d = _epic(env_name, float(gamma), params, obs, act, nxt, cov, cov_a)
+        cov_a = jnp.asarray(spec.random_actions(rng, 512))
+        d = _epic(spec, float(gamma), params, obs, act, nxt, cov, cov_a)
         out["epic"] = _finite_or_none(d)
     return out
 
@@ -80,19 +82,57 @@ def reward_agreement(
 # Module-level jits with the reward parameters as arguments: a sweep that evaluates many
 # rewards of one shape compiles each once.
 @functools.partial(jax.jit, static_argnums=0)
-def _correlation(env_name, params, obs):
-    return pearson(reward(params, obs), ref.state_reward(env_name, obs))
+def _correlation(spec, params, obs):
+    return pearson(reward(params, obs), spec.state_reward(obs))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _epic(env_name, gamma, params, obs, act, nxt, cov, cov_a):
+def _epic(spec, gamma, params, obs, act, nxt, cov, cov_a):
     def learned(s, a, s2):
         return reward(params, s)
 
-    def true(s, a, s2):
-        return ref.true_reward(env_name, s, a, s2)
+    return epic_distance(
+        learned, spec.transition_reward, obs, act, nxt, cov, cov_a, gamma=gamma
+    )
 
-    return epic_distance(learned, true, obs, act, nxt, cov, cov_a, gamma=gamma)
+
+@functools.lru_cache(maxsize=8)
+def random_transitions(
+    env: str | envs.EnvSpec, num_envs: int = 16, num_steps: int = 128, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Transitions of a uniform random policy from fresh resets (EPIC's coverage).
+
+    Expert transitions alone may not cover the states where rewards differ (a true
+    reward that is 1 on every expert state); a random policy visits the states the
+    expert avoids.
+
+    Returns:
+      ``(obs, actions, next_obs)`` numpy arrays of ``num_envs * num_steps`` rows
+      (``next_obs`` is the true successor, before any auto-reset); cached, so a sweep
+      that evaluates many rewards simulates (and compiles) this once.
+    """
+    spec = envs.get_spec(env)
+    rng = np.random.default_rng(seed)
+    acts = spec.random_actions(rng, num_envs * num_steps)
+    acts = acts.reshape((num_steps, num_envs) + acts.shape[1:])
+    env = envs.make_training_env(spec, num_envs)
+
+    def step(state, a):
+        nxt = env.step(state, a)
+        return nxt, (state.obs, nxt.info["final_obs"])
+
+    @jax.jit
+    def run(key, acts):
+        return jax.lax.scan(step, env.reset(key), acts)[1]
+
+    obs, nxt = run(jax.random.key(seed), jnp.asarray(acts))
+
+    def flat(x):
+        x = np.asarray(x).reshape((-1,) + x.shape[2:])
+        x.setflags(write=False)  # shared by the cache
+        return x
+
+    return flat(obs), flat(acts), flat(nxt)
 
 
 def summarise_returns(returns: np.ndarray) -> dict[str, float]:

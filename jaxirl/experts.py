@@ -1,16 +1,16 @@
 """Train PPO experts on the true reward and record demonstrations (host side).
 
-    python -m jaxirl.experts --env Pendulum-v1 --out runs/pendulum_demos.npz
-    python -m jaxirl.experts --env CartPole-v1 --episodes 10 --max-steps 200 --seed 1 \\
-        --out runs/cartpole_demos.npz
+    python -m jaxirl.experts --env ENV --out runs/demos.npz
+    python -m jaxirl.experts --env ENV --episodes 10 --max-steps 200 --seed 1 \\
+        --out runs/demos.npz
 
 The expert is ``jaxirl.ppo`` with ``ppo.default_config(env)`` (``--steps`` overrides the
 number of training environment steps), trained in the JAX port, then evaluated in the
 gymnasium original (100 episodes, greedy policy, gymnasium seeds ``100000 + 1000 *
 seed + i``), and the demonstrations are recorded in the gymnasium original with the
 greedy policy (seeds ``seed + i``) and written by ``jaxirl.demos.save_demos``.
-Defaults follow the report: CartPole-v1 10 episodes of 200 steps, Pendulum-v1 200 of
-200, seals/CartPole-v0 10 of 500.
+The number and length of the episodes default to the environment spec's
+(``envs.IRLDefaults``: the report's settings where it has them).
 """
 
 from __future__ import annotations
@@ -26,17 +26,12 @@ import jax
 import numpy as np
 
 import envs
-from envs import gymnasium_adapter
+from envs import episodes as episodes_lib
 from jaxirl import demos as demos_lib
 from jaxirl import ppo
 
-# (episodes, steps per episode) of the demonstrations.
-DEMO_DEFAULTS = {
-    "CartPole-v1": (10, 200),
-    "Pendulum-v1": (200, 200),
-    "seals/CartPole-v0": (10, 500),
-}
 EVAL_EPISODES = 100
+DEMONSTRATORS = ("ppo", "scripted")
 
 
 def _eval_seed(seed: int) -> int:
@@ -56,6 +51,26 @@ def expert_config(env_name: str, steps: int | None = None) -> ppo.PPOConfig:
     return cfg
 
 
+def demo_size(env_name: str, episodes: int | None, max_steps: int | None):
+    """``(episodes, max_steps)`` of demonstrations, defaults filled from the spec.
+
+    Raises:
+      ValueError: for an unknown environment, fewer than 1 episode, or episodes
+        outside ``[1, time limit]``.
+    """
+    spec = envs.get_spec(env_name)
+    episodes = spec.irl.demo_episodes if episodes is None else int(episodes)
+    max_steps = spec.irl.demo_steps if max_steps is None else int(max_steps)
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if not 1 <= max_steps <= spec.time_limit:
+        raise ValueError(
+            f"--max-steps must be in [1, {spec.time_limit}] for {env_name}, got "
+            f"{max_steps}"
+        )
+    return episodes, max_steps
+
+
 def train_expert(
     env_name: str,
     seed: int = 0,
@@ -66,7 +81,7 @@ def train_expert(
     """Trains PPO on the true reward and evaluates it in the gymnasium original.
 
     Args:
-      env_name: one of ``envs.ENV_NAMES``.
+      env_name: a registered environment (``envs.env_names()``).
       seed: PRNG seed of the training run.
       steps: training environment steps (rounded up to whole PPO batches); None:
         the default config's budget.
@@ -81,10 +96,33 @@ def train_expert(
     run = jax.jit(lambda key: train(init(key), None)[0])
     state = jax.block_until_ready(run(jax.random.key(seed)))
     policy = ppo.as_numpy_policy(env_name, cfg, state)
-    returns = gymnasium_adapter.evaluate_policy(
+    returns = episodes_lib.evaluate_policy(
         env_name, policy, eval_episodes, seed=_eval_seed(seed)
     )
     return state, returns
+
+
+def scripted_demonstrator(env_name: str, seed: int = 0,
+                          eval_episodes: int = EVAL_EPISODES):
+    """``(policy, eval_returns)`` of the environment's hand-written controller.
+
+    Raises:
+      ValueError: if the environment's spec has no ``scripted_policy``.
+    """
+    policy = envs.get_spec(env_name).scripted_policy
+    if policy is None:
+        raise ValueError(
+            f"{env_name} has no scripted demonstrator; use --demonstrator ppo"
+        )
+    returns = episodes_lib.evaluate_policy(
+        env_name, policy, eval_episodes, seed=_eval_seed(seed)
+    )
+    return policy, returns
+
+
+def _policy_name(policy) -> str:
+    doc = (policy.__doc__ or "").strip().splitlines()
+    return f"scripted: {policy.__name__}" + (f" ({doc[0]})" if doc else "")
 
 
 def make_demos(
@@ -96,52 +134,51 @@ def make_demos(
     out: str | None = None,
     steps: int | None = None,
     expert: tuple[ppo.PPOState, np.ndarray] | None = None,
+    demonstrator: str = "ppo",
 ) -> demos_lib.Demonstrations:
     """Trains (or reuses) an expert and records demonstrations in gymnasium.
 
     Args:
-      env_name: one of ``envs.ENV_NAMES``.
-      episodes: demonstration episodes (default ``DEMO_DEFAULTS[env_name][0]``).
-      max_steps: steps per episode, at most the time limit (default
-        ``DEMO_DEFAULTS[env_name][1]``); shorter episodes end in a truncation.
+      env_name: a registered environment (``envs.env_names()``).
+      episodes: demonstration episodes (default: the spec's ``irl.demo_episodes``).
+      max_steps: steps per episode, at most the time limit (default: the spec's
+        ``irl.demo_steps``); shorter episodes end in a truncation.
       seed: training seed and base gymnasium seed of the demonstrations.
       out: when given, write the ``.npz`` there (atomically).
       steps: expert training steps (None: the default budget).
       expert: a ``(ppo_state, eval_returns)`` from ``train_expert(env_name, ...,
         steps=steps)`` to reuse instead of training.
+      demonstrator: ``"ppo"`` (a PPO expert) or ``"scripted"`` (the spec's
+        hand-written controller, evaluated the same way).
 
     Returns:
-      The ``Demonstrations``; ``metadata`` records the environment, seed, expert
-      evaluation statistics, demonstration returns and the PPO config.
+      The ``Demonstrations``; ``metadata`` records the environment, seed, the
+      demonstrator (``policy``), its evaluation statistics, demonstration returns and
+      the PPO config (PPO experts).
     """
-    if env_name not in envs.ENV_NAMES:
+    if demonstrator not in DEMONSTRATORS:
         raise ValueError(
-            f"unknown environment {env_name!r}; known: {', '.join(envs.ENV_NAMES)}"
+            f"unknown demonstrator {demonstrator!r}; choose one of "
+            f"{', '.join(DEMONSTRATORS)}"
         )
-    d_episodes, d_steps = DEMO_DEFAULTS[env_name]
-    episodes = d_episodes if episodes is None else int(episodes)
-    max_steps = d_steps if max_steps is None else int(max_steps)
-    limit = envs.TIME_LIMITS[env_name]
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
-    if not 1 <= max_steps <= limit:
-        raise ValueError(
-            f"--max-steps must be in [1, {limit}] for {env_name}, got {max_steps}"
-        )
+    episodes, max_steps = demo_size(env_name, episodes, max_steps)
     cfg = expert_config(env_name, steps)
     t0 = time.perf_counter()
-    if expert is None:
-        expert = train_expert(env_name, seed, steps=steps)
-        train_seconds = round(time.perf_counter() - t0, 2)
+    train_seconds = None  # trained elsewhere, or not trained
+    if demonstrator == "scripted":
+        policy, eval_returns = scripted_demonstrator(env_name, seed)
+        name = _policy_name(policy)
     else:
-        train_seconds = None  # trained elsewhere
-    state, eval_returns = expert
-    policy = ppo.as_numpy_policy(env_name, cfg, state)
-    eps = gymnasium_adapter.run_episodes(
+        if expert is None:
+            expert = train_expert(env_name, seed, steps=steps)
+            train_seconds = round(time.perf_counter() - t0, 2)
+        state, eval_returns = expert
+        policy, name = ppo.as_numpy_policy(env_name, cfg, state), "ppo, greedy"
+    eps = episodes_lib.run_episodes(
         env_name, policy, episodes, seed=seed, max_steps=max_steps
     )
     meta = {
-        "environment": env_name,
+        "environment": envs.get_spec(env_name).name,
         "seed": int(seed),
         "expert_mean_return": float(np.mean(eval_returns)),
         "expert_std_return": float(np.std(eval_returns)),
@@ -151,10 +188,10 @@ def make_demos(
         "demo_std_return": float(eps.returns.std()),
         "num_episodes": int(episodes),
         "max_steps": int(max_steps),
-        "policy": "ppo, greedy",
-        "train_steps": int(cfg.total_steps),
+        "policy": name,
+        "train_steps": int(cfg.total_steps) if demonstrator == "ppo" else None,
         "train_seconds": train_seconds,
-        "ppo_config": dataclasses.asdict(cfg),
+        "ppo_config": dataclasses.asdict(cfg) if demonstrator == "ppo" else None,
         "jax_version": jax.__version__,
     }
     demos = demos_lib.from_episodes(eps, meta)
@@ -175,15 +212,35 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="python -m jaxirl.experts",
-        description="Train a PPO expert on the true reward and record demonstrations.",
+        description="Record demonstrations: from a PPO expert trained on the true "
+        "reward (default) or from the environment's scripted controller.",
     )
-    p.add_argument("--env", required=True, help=f"one of {', '.join(envs.ENV_NAMES)}")
+    p.add_argument("--env", required=True, help=f"one of {', '.join(envs.env_names())}")
     p.add_argument("--out", required=True, help="output .npz path")
-    p.add_argument("--episodes", type=int, default=None, help="demo episodes")
-    p.add_argument("--max-steps", type=int, default=None, help="steps per demo episode")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="PPO training env steps")
+    p.add_argument("--demonstrator", default="ppo", choices=DEMONSTRATORS,
+                   help="ppo: train a PPO expert (default); scripted: the "
+                   "environment's hand-written controller")
+    p.add_argument("--episodes", type=int, default=None,
+                   help="demo episodes (default: the environment's)")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="steps per demo episode (default: the environment's)")
+    p.add_argument("--seed", type=int, default=0, help="training and episode seed")
+    p.add_argument("--steps", type=int, default=None,
+                   help="PPO training env steps (default: the environment's budget)")
     return p
+
+
+def _check_out(path: str) -> None:
+    """Raises ``ValueError`` unless ``path`` is a file path in a writable folder."""
+    if path.endswith("/") or os.path.isdir(path):
+        raise ValueError(f"--out {path!r} is a directory; give a file path")
+    out_dir = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"cannot create the directory of --out: {err}") from None
+    if not os.access(out_dir, os.W_OK):
+        raise ValueError(f"--out directory {out_dir!r} is not writable")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,61 +250,25 @@ def main(argv: list[str] | None = None) -> int:
     except _ArgError as err:
         print(f"error: {err} (see --help)", file=sys.stderr)
         return 2
-    if args.env not in envs.ENV_NAMES:
-        print(
-            f"error: unknown environment {args.env!r}; choose one of "
-            f"{', '.join(envs.ENV_NAMES)}",
-            file=sys.stderr,
-        )
-        return 2
-    if args.out.endswith("/") or os.path.isdir(args.out):
-        print(
-            f"error: --out {args.out!r} is a directory; give a file path",
-            file=sys.stderr,
-        )
-        return 2
-    out_dir = os.path.dirname(os.path.abspath(args.out))
     try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as err:
-        print(f"error: cannot create the directory of --out: {err}", file=sys.stderr)
-        return 2
-    if not os.access(out_dir, os.W_OK):
-        print(f"error: --out directory {out_dir!r} is not writable", file=sys.stderr)
-        return 2
-    try:
+        envs.get_spec(args.env)
+        _check_out(args.out)
         expert_config(args.env, args.steps)
-        d_ep, d_steps = DEMO_DEFAULTS[args.env]
-        episodes = d_ep if args.episodes is None else args.episodes
-        max_steps = d_steps if args.max_steps is None else args.max_steps
-        if episodes < 1:
-            raise ValueError(f"--episodes must be >= 1, got {episodes}")
-        limit = envs.TIME_LIMITS[args.env]
-        if not 1 <= max_steps <= limit:
-            raise ValueError(
-                f"--max-steps must be in [1, {limit}] for {args.env}, got {max_steps}"
-            )
+        episodes, max_steps = demo_size(args.env, args.episodes, args.max_steps)
         t0 = time.perf_counter()
-        expert = train_expert(args.env, args.seed, steps=args.steps)
-        t_train = time.perf_counter() - t0
         demos = make_demos(
-            args.env,
-            episodes=episodes,
-            max_steps=max_steps,
-            seed=args.seed,
-            out=args.out,
-            steps=args.steps,
-            expert=expert,
+            args.env, episodes=episodes, max_steps=max_steps, seed=args.seed,
+            out=args.out, steps=args.steps, demonstrator=args.demonstrator,
         )
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     m = demos.metadata
+    how = (f"trained {m['train_steps']} steps" if m["train_steps"] else m["policy"])
     print(
-        f"{args.env}: expert trained {m['train_steps']} steps and evaluated in "
-        f"{t_train:.1f} s (compile included); gymnasium evaluation over "
-        f"{m['expert_eval_episodes']} episodes: {m['expert_mean_return']:.1f} +- "
-        f"{m['expert_std_return']:.1f}\n"
+        f"{args.env}: expert {how}, ready in {time.perf_counter() - t0:.1f} s (compile "
+        f"included); gymnasium evaluation over {m['expert_eval_episodes']} episodes: "
+        f"{m['expert_mean_return']:.1f} +- {m['expert_std_return']:.1f}\n"
         f"demonstrations: {demos.num_episodes} episodes x <= {max_steps} steps "
         f"({demos.num_transitions} transitions), mean return "
         f"{m['demo_mean_return']:.1f} +- {m['demo_std_return']:.1f} -> {args.out}"

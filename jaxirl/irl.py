@@ -1,8 +1,9 @@
 """One IRL epoch as a pure, jitted, vmappable step (the report's Algorithm 1).
 
-``make_irl(cfg)`` closes over a ``StaticConfig`` and returns ``init`` and ``irl_step``::
+``make_irl(cfg, family)`` closes over a ``StaticConfig`` and a reward family
+(``jaxirl.families``) and returns ``init`` and ``irl_step``::
 
-    irl = make_irl(cfg)
+    irl = make_irl(cfg, jaxirl.families.RBF)
     state = irl.init(key, reward_params, hparams)
     state, metrics = jax.jit(irl.step)(state, expert_obs)      # one epoch
 
@@ -25,19 +26,20 @@ import optax
 
 from jaxirl import ppo
 from jaxirl.config import Hparams, StaticConfig
-from jaxirl.features import Standardiser
+from jaxirl.families.base import RewardFamily
 from jaxirl.losses import compute_feature_matching_loss, feature_expectations
-from jaxirl.reward import PolyParams, RBFParams, RewardParams, rbf_widths, reward
 from jaxirl.types import PRNGKey
+
+RewardParams = Any  # the family's parameter pytree
 
 
 class IRLState(NamedTuple):
     """The carried state of an IRL run (a pytree).
 
     Attributes:
-      reward_params: current reward (``RBFParams`` or ``PolyParams``).
-      init_log_widths: ``[K_max]`` initial log widths (regulariser anchor and bounds;
-        ``[1]`` zeros for the polynomial baseline).
+      reward_params: current reward (the family's parameters).
+      init_reward_params: the initial reward (anchor of the family's penalties and
+        constraints, e.g. the learned widths' regulariser and bounds).
       opt_state: optax state of the reward update.
       ppo_state: the warm-started policy.
       hparams: traced hyperparameters.
@@ -46,7 +48,7 @@ class IRLState(NamedTuple):
     """
 
     reward_params: RewardParams
-    init_log_widths: jax.Array
+    init_reward_params: RewardParams
     opt_state: Any
     ppo_state: ppo.PPOState
     hparams: Hparams
@@ -60,28 +62,15 @@ def frozen(hp: Hparams) -> Hparams:
     return hp._replace(lr=zero, width_mask=zero, centre_mask=zero)
 
 
-def _labels(params: RewardParams):
-    """optax.multi_transform labels: weights by SGD, shape by Adam, the rest fixed."""
-    std = Standardiser("frozen", "frozen")
-    if isinstance(params, RBFParams):
-        return RBFParams(
-            centres="shape",
-            log_widths="shape",
-            log_chol="frozen",
-            weights="weights",
-            bias="frozen",
-            mask="frozen",
-            standardiser=std,
-        )
-    return PolyParams(weights="weights", bias="frozen", standardiser=std)
-
-
-def make_optimizer(params: RewardParams, hp: Hparams) -> optax.GradientTransformation:
+def make_optimizer(
+    family: RewardFamily, params: RewardParams, hp: Hparams
+) -> optax.GradientTransformation:
     """The reward optimiser; built from traced ``hp`` inside the step.
 
-    Weights: SGD with a per-epoch decayed step (Algorithm 1). Log widths and centres:
-    Adam, so their step size does not depend on the (tiny, arbitrary) scale of the
-    weights that multiplies their gradient.
+    Weights: SGD with a per-epoch decayed step (Algorithm 1). Shape parameters (e.g.
+    log widths and centres): Adam, so their step size does not depend on the (tiny,
+    arbitrary) scale of the weights that multiplies their gradient. The family's
+    ``labels`` say which leaf is which.
     """
     return optax.multi_transform(
         {
@@ -92,17 +81,8 @@ def make_optimizer(params: RewardParams, hp: Hparams) -> optax.GradientTransform
             "shape": optax.chain(optax.scale_by_adam(), optax.scale(-hp.width_lr)),
             "frozen": optax.set_to_zero(),
         },
-        _labels(params),
+        family.labels(params),
     )
-
-
-def _mask_grads(grads: RewardParams, hp: Hparams) -> RewardParams:
-    if isinstance(grads, RBFParams):
-        return grads._replace(
-            log_widths=grads.log_widths * hp.width_mask,
-            centres=grads.centres * hp.centre_mask,
-        )
-    return grads
 
 
 def first_episode_weights(traj) -> jax.Array:
@@ -113,9 +93,10 @@ def first_episode_weights(traj) -> jax.Array:
 
 
 def update_reward(
+    family: RewardFamily,
     params: RewardParams,
     opt_state: Any,
-    init_log_widths: jax.Array,
+    init_params: RewardParams,
     hp: Hparams,
     expert_obs: jax.Array,
     policy_obs: jax.Array,
@@ -124,27 +105,25 @@ def update_reward(
     """One optax step on the feature-matching loss, rollouts held fixed.
 
     Args:
+      family: the reward family.
       params: current reward parameters.
-      opt_state: state of ``make_optimizer(params, hp)``.
-      init_log_widths: ``[K_max]`` anchor and centre of the log-width bounds.
+      opt_state: state of ``make_optimizer(family, params, hp)``.
+      init_params: the initial reward (anchor of penalties and constraints).
       hp: hyperparameters (``width_mask``/``centre_mask`` gate the shape updates).
       expert_obs: ``[N, d]``; policy_obs: ``[T, B, d]``; policy_weights: ``[T, B]``.
 
     Returns:
-      ``(params, opt_state, loss)``; log widths stay within
-      ``init_log_widths +- hp.log_width_range``.
+      ``(params, opt_state, loss)``, the new params projected by ``family.project``
+      (RBF: log widths within ``init +- hp.log_width_range``).
     """
-    loss, grads = jax.value_and_grad(compute_feature_matching_loss)(
-        params, expert_obs, policy_obs, policy_weights, hp.l2, hp.width_reg,
-        init_log_widths,
-    )
-    tx = make_optimizer(params, hp)
-    updates, opt_state = tx.update(_mask_grads(grads, hp), opt_state, params)
-    new = optax.apply_updates(params, updates)
-    if isinstance(new, RBFParams):
-        lo = init_log_widths - hp.log_width_range
-        hi = init_log_widths + hp.log_width_range
-        new = new._replace(log_widths=jnp.clip(new.log_widths, lo, hi))
+    loss, grads = jax.value_and_grad(
+        lambda p: compute_feature_matching_loss(
+            family, p, init_params, hp, expert_obs, policy_obs, policy_weights
+        )
+    )(params)
+    tx = make_optimizer(family, params, hp)
+    updates, opt_state = tx.update(family.mask_grads(grads, hp), opt_state, params)
+    new = family.project(optax.apply_updates(params, updates), init_params, hp)
     return new, opt_state, loss
 
 
@@ -152,36 +131,34 @@ class IRL(NamedTuple):
     init: Callable[[PRNGKey, RewardParams, Hparams], IRLState]
     step: Callable[[IRLState, jax.Array], tuple[IRLState, dict]]
     cfg: StaticConfig
+    family: RewardFamily
 
 
-def make_irl(cfg: StaticConfig) -> IRL:
+def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
     """Builds ``init`` and the pure epoch step ``irl_step(state, expert_obs)``.
 
     Args:
       cfg: static configuration.
+      family: the reward family (``jaxirl.families``: ``RBF``, ``POLY``, or your own).
 
     Returns:
-      ``IRL(init, step, cfg)``: ``init(key, reward_params, hparams) -> IRLState`` and
-      ``step(state, expert_obs [N, d]) -> (state, metrics)`` where metrics hold
-      ``gap`` (``||mu_E - mu_R||``, before the update), ``loss``, ``rollout_return``
-      (mean true return of the rollout's first episodes, capped at ``rollout_steps``),
-      ``ppo_return`` (mean true return of training episodes in the last PPO update),
-      ``widths [K_max]`` (after the update; ``[1]`` zeros for poly), ``weights`` and
-      ``centres`` (after the update), ``lr`` (the weights' step this epoch).
+      ``IRL(init, step, cfg, family)``: ``init(key, reward_params, hparams) ->
+      IRLState`` and ``step(state, expert_obs [N, d]) -> (state, metrics)`` where
+      metrics hold ``gap`` (``||mu_E - mu_R||``, before the update), ``loss``,
+      ``rollout_return`` (mean true return of the rollout's first episodes, capped at
+      ``rollout_steps``), ``ppo_return`` (mean true return of training episodes in the
+      last PPO update), ``lr`` (the weights' step this epoch), ``reward_params`` (after
+      the update) and the family's ``report`` (RBF: ``widths [K_max]``).
     """
-    ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=reward)
+    ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=family.reward)
     roll = ppo.make_rollout(cfg.env_name, cfg.ppo, cfg.rollout_envs, cfg.rollout_steps)
 
     def init(key: PRNGKey, reward_params: RewardParams, hp: Hparams) -> IRLState:
         k_ppo, key = jax.random.split(key)
-        if isinstance(reward_params, RBFParams):
-            init_lw = jnp.asarray(reward_params.log_widths)
-        else:
-            init_lw = jnp.zeros((1,), jnp.float32)
         return IRLState(
             reward_params=reward_params,
-            init_log_widths=init_lw,
-            opt_state=make_optimizer(reward_params, hp).init(reward_params),
+            init_reward_params=reward_params,
+            opt_state=make_optimizer(family, reward_params, hp).init(reward_params),
             ppo_state=ppo_init(k_ppo),
             hparams=hp,
             key=key,
@@ -194,25 +171,20 @@ def make_irl(cfg: StaticConfig) -> IRL:
         ppo_state, ppo_metrics = ppo_train(state.ppo_state, params)
         traj = jax.lax.stop_gradient(roll(ppo_state, k_roll))
         weights = first_episode_weights(traj)
-        mu_e, mu_p = feature_expectations(params, expert_obs, traj.obs, weights)
+        mu_e, mu_p = feature_expectations(family, params, expert_obs, traj.obs, weights)
         new, opt_state, loss = update_reward(
-            params, state.opt_state, state.init_log_widths, hp, expert_obs, traj.obs,
-            weights,
+            family, params, state.opt_state, state.init_reward_params, hp, expert_obs,
+            traj.obs, weights,
         )
-        if isinstance(new, RBFParams):
-            widths, centres = rbf_widths(new), new.centres
-        else:
-            widths, centres = jnp.zeros((1,)), jnp.zeros((1, expert_obs.shape[-1]))
         n_eps = jnp.maximum(weights[0].size, 1)
         metrics = dict(
             gap=jnp.linalg.norm(mu_e - mu_p),
             loss=loss,
             rollout_return=(traj.reward * weights).sum() / n_eps,
             ppo_return=ppo_metrics["episode_return"][-1],
-            widths=widths,
-            weights=new.weights,
-            centres=centres,
             lr=hp.lr * hp.lr_decay ** state.epoch.astype(jnp.float32),
+            reward_params=new,
+            **family.report(new),
         )
         new_state = state._replace(
             reward_params=new,
@@ -223,4 +195,4 @@ def make_irl(cfg: StaticConfig) -> IRL:
         )
         return new_state, metrics
 
-    return IRL(init=init, step=step, cfg=cfg)
+    return IRL(init=init, step=step, cfg=cfg, family=family)

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-import envs.reference as ref  # noqa: E402
+import envs  # noqa: E402
 
 
 def _save(fig, path):
@@ -19,13 +19,6 @@ def _save(fig, path):
     fig.savefig(tmp, dpi=110, bbox_inches="tight")
     plt.close(fig)
     os.replace(tmp, path)
-
-
-def _slice_axes(env_name, projected):
-    """Projects observations onto the plotted slice's two coordinates."""
-    if env_name == "Pendulum-v1":
-        return np.arctan2(projected[:, 1], projected[:, 0]), projected[:, 2]
-    return projected[:, 2], projected[:, 3]
 
 
 def plot_gap(curves: dict[str, Sequence[float]], path: str, title: str = "") -> None:
@@ -58,10 +51,11 @@ def plot_widths(
 
 
 def plot_reward_progression(
-    env_name: str, reward_on_slice: Sequence[np.ndarray], epochs: Sequence[int], path: str
+    env: str | envs.EnvSpec, reward_on_slice: Sequence[np.ndarray], epochs: Sequence[int], path: str
 ) -> None:
     """The learned reward on the 2-D slice at several epochs (small multiples)."""
-    _, xs, ys, (xl, yl) = ref.obs_slice(env_name)
+    spec = envs.get_spec(env)
+    _, xs, ys, (xl, yl) = spec.obs_slice()
     n = len(reward_on_slice)
     fig, axes = plt.subplots(
         1, n, figsize=(2.6 * n, 2.8), squeeze=False, layout="constrained"
@@ -71,20 +65,21 @@ def plot_reward_progression(
         ax.set_title(f"epoch {e}", fontsize=9)
         ax.set_xlabel(xl, fontsize=8)
     axes[0][0].set_ylabel(yl, fontsize=8)
-    fig.suptitle(f"learned reward progression ({env_name})", fontsize=10)
+    fig.suptitle(f"learned reward progression ({spec.name})", fontsize=10)
     _save(fig, path)
 
 
 def plot_expert_vs_learned(
-    env_name: str,
+    env: str | envs.EnvSpec,
     true_on_slice: np.ndarray,
     learned_on_slice: np.ndarray,
     expert_obs: np.ndarray,
     path: str,
 ) -> None:
     """True (state) reward beside the learned one on the 2-D slice, expert states over."""
-    _, xs, ys, (xl, yl) = ref.obs_slice(env_name)
-    ex, ey = _slice_axes(env_name, expert_obs)
+    spec = envs.get_spec(env)
+    _, xs, ys, (xl, yl) = spec.obs_slice()
+    ex, ey = spec.slice_coordinates(expert_obs)
     fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.4), layout="constrained")
     for ax, r, title in zip(axes, (true_on_slice, learned_on_slice), ("true", "learned")):
         m = ax.pcolormesh(xs, ys, r, shading="auto", cmap="viridis")
@@ -95,5 +90,5 @@ def plot_expert_vs_learned(
         ax.set_title(f"{title} reward", fontsize=10)
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
-    fig.suptitle(f"expert vs learned reward ({env_name}); dots: expert states", fontsize=10)
+    fig.suptitle(f"expert vs learned reward ({spec.name}); dots: expert states", fontsize=10)
     _save(fig, path)

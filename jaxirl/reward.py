@@ -1,35 +1,24 @@
-"""Reward models: parameter pytrees, the pure ``reward`` function, a Linen wrapper.
+"""The reward as a pure function of raw states, whatever its family; a Linen wrapper.
 
-``reward(params, states)`` takes RAW states (``[d]`` or ``[..., d]``),
-standardises them with the expert standardiser stored in ``params`` and
-returns ``weights . phi(z) + bias``. It dispatches on the params type in Python
-at trace time (``RBFParams`` -> RBF features, ``PolyParams`` -> polynomial
-features), so one ``jax.jit`` / ``vmap`` / ``grad`` works for either.
-
-``bias`` is a constant offset the IRL loop never trains: the feature-matching
-loss ``E_policy[R] - E_expert[R]`` has gradient ``1 - 1 = 0`` in it. It lets a
-constant-reward control share shapes with a learned reward (weights 0,
-bias 1).
+``reward(params, states)`` and ``features(params, states)`` take RAW states (``[d]`` or
+``[..., d]``) and dispatch, in Python at trace time, to the family of ``params``
+(``jaxirl.families``: ``RBFParams`` -> RBF, ``PolyParams`` -> polynomial features), so
+one ``jax.jit`` / ``vmap`` / ``grad`` works for any. The IRL step does not dispatch: it
+is built for one family.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from jaxirl.checks import is_int
-from jaxirl.features import (
-    LOG_SCALE_MAX,
-    LOG_SCALE_MIN,
-    Standardiser,
-    poly_dim,
-    poly_features,
-    rbf_features,
-    standardise,
-)
+from jaxirl.families import family_of
+from jaxirl.families.poly import PolyParams
+from jaxirl.families.rbf import RBFParams, pad_rbf, rbf_widths
+from jaxirl.features import Standardiser
 
 __all__ = [
     "PolyParams",
@@ -43,48 +32,7 @@ __all__ = [
     "state_dim",
 ]
 
-
-class RBFParams(NamedTuple):
-    """Parameters of an RBF reward (a pytree; every leaf an array).
-
-    Attributes:
-        centres: ``[K_max, d]`` centres in standardised units.
-        log_widths: ``[K_max]`` log isotropic scales (clamped to ``[-7, 7]`` in
-            use).
-        log_chol: ``[K_max, d, d]`` Cholesky parametrisation of the kernel shape
-            (see :mod:`jaxirl.features`); zeros for isotropic kernels.
-        weights: ``[K_max]`` reward weights (unconstrained sign).
-        bias: ``[]`` constant offset, never trained.
-        mask: ``[K_max]`` 1 for live centres, 0 for padding.
-        standardiser: expert :class:`~jaxirl.features.Standardiser`
-            (``mean [d]``, ``std [d]``).
-    """
-
-    centres: jax.Array
-    log_widths: jax.Array
-    log_chol: jax.Array
-    weights: jax.Array
-    bias: jax.Array
-    mask: jax.Array
-    standardiser: Standardiser
-
-
-class PolyParams(NamedTuple):
-    """Parameters of the polynomial baseline reward (a pytree).
-
-    Attributes:
-        weights: ``[F]``, ``F = d + d(d+1)/2`` (order of
-            :func:`jaxirl.features.poly_terms`).
-        bias: ``[]`` constant offset, never trained.
-        standardiser: expert standardiser (``mean [d]``, ``std [d]``).
-    """
-
-    weights: jax.Array
-    bias: jax.Array
-    standardiser: Standardiser
-
-
-RewardParams = RBFParams | PolyParams
+RewardParams = Any  # a parameter pytree of a registered family
 
 
 def state_dim(params: RewardParams) -> int:
@@ -92,48 +40,11 @@ def state_dim(params: RewardParams) -> int:
     return int(jnp.shape(params.standardiser.mean)[-1])
 
 
-def _check_dims(params: RewardParams, states: jax.Array) -> None:
-    if not isinstance(params, RBFParams | PolyParams):
-        raise TypeError(
-            f"params must be RBFParams or PolyParams; got {type(params).__name__}"
-        )
-    d = state_dim(params)
-    if jnp.ndim(states) == 0:
-        raise ValueError(f"states must have shape [d] or [..., d] with d={d}; got []")
-    if jnp.shape(states)[-1] != d:
-        raise ValueError(
-            f"state dimension mismatch: params expect d={d} but states have shape "
-            f"{jnp.shape(states)} (last dim {jnp.shape(states)[-1]})"
-        )
-    if isinstance(params, RBFParams) and jnp.shape(params.centres)[-1] != d:
-        raise ValueError(
-            f"RBFParams inconsistent: centres {jnp.shape(params.centres)} but "
-            f"standardiser has d={d}"
-        )
-    if isinstance(params, PolyParams) and jnp.shape(params.weights)[-1] != poly_dim(d):
-        raise ValueError(
-            f"PolyParams inconsistent: weights {jnp.shape(params.weights)} but "
-            f"d={d} needs F={poly_dim(d)}"
-        )
-
-
-def _features_one(params: RewardParams, z: jax.Array) -> jax.Array:
-    if isinstance(params, RBFParams):
-        return rbf_features(
-            z, params.centres, params.log_widths, params.log_chol, params.mask
-        )
-    if isinstance(params, PolyParams):
-        return poly_features(z)
-    raise TypeError(
-        f"params must be RBFParams or PolyParams; got {type(params).__name__}"
-    )
-
-
 def features(params: RewardParams, states: jax.Array) -> jax.Array:
     """Feature vectors of raw states.
 
     Args:
-        params: ``RBFParams`` or ``PolyParams``.
+        params: a family's parameters (``RBFParams``, ``PolyParams``, ...).
         states: ``[d]`` or ``[..., d]`` raw (unstandardised) states.
 
     Returns:
@@ -141,20 +52,16 @@ def features(params: RewardParams, states: jax.Array) -> jax.Array:
 
     Raises:
         ValueError: if ``states``' last dim differs from the params' ``d``.
+        TypeError: if ``params`` belongs to no registered family.
     """
-    _check_dims(params, states)
-    states = jnp.asarray(states)
-    lead = states.shape[:-1]
-    z = standardise(params.standardiser, states.reshape((-1, states.shape[-1])))
-    phi = jax.vmap(lambda zi: _features_one(params, zi))(z)
-    return phi.reshape(lead + phi.shape[-1:])
+    return family_of(params).features(params, states)
 
 
 def reward(params: RewardParams, states: jax.Array) -> jax.Array:
-    """Reward of raw states: ``weights . phi(standardise(s)) + bias``.
+    """Reward of raw states, e.g. ``weights . phi(standardise(s)) + bias``.
 
     Args:
-        params: ``RBFParams`` or ``PolyParams``.
+        params: a family's parameters (``RBFParams``, ``PolyParams``, ...).
         states: ``[d]`` or ``[..., d]`` raw (unstandardised) states.
 
     Returns:
@@ -162,63 +69,9 @@ def reward(params: RewardParams, states: jax.Array) -> jax.Array:
 
     Raises:
         ValueError: if ``states``' last dim differs from the params' ``d``.
+        TypeError: if ``params`` belongs to no registered family.
     """
-    phi = features(params, states)
-    return phi @ params.weights + params.bias
-
-
-def pad_rbf(params: RBFParams, k_max: int) -> RBFParams:
-    """Pad an RBF reward from ``K`` to ``k_max`` centres.
-
-    Padded slots get mask 0, weight 0 and finite dummies (centre 0, log-width 0,
-    log_chol 0); the reward is unchanged.
-
-    Args:
-        params: ``RBFParams`` with ``K`` slots.
-        k_max: target number of slots, ``>= K``.
-
-    Returns:
-        ``RBFParams`` with ``K_max = k_max`` slots.
-    """
-    k = jnp.shape(params.centres)[0]
-    if not is_int(k_max) or k_max < k:
-        raise ValueError(f"k_max must be an int >= K={k}; got {k_max!r}")
-    extra = int(k_max) - k
-
-    def pad(x: jax.Array) -> jax.Array:
-        x = jnp.asarray(x)
-        widths = [(0, extra)] + [(0, 0)] * (x.ndim - 1)
-        return jnp.pad(x, widths)
-
-    return params._replace(
-        centres=pad(params.centres),
-        log_widths=pad(params.log_widths),
-        log_chol=pad(params.log_chol),
-        weights=pad(params.weights),
-        mask=pad(params.mask),
-    )
-
-
-def rbf_widths(params: RBFParams) -> jax.Array:
-    """Effective isotropic width of each centre, for reports.
-
-    ``sigma_eff_i = det(Sigma_i)^(1 / (2d)) = exp(log_width_i) * det(L_i)^(1/d)``,
-    the geometric mean of the kernel's principal standard deviations, in
-    standardised units, with the same clamps the features use. For isotropic
-    kernels this is ``exp(log_width_i)``.
-
-    Args:
-        params: ``RBFParams``.
-
-    Returns:
-        ``[K_max]`` widths; 0 for masked slots.
-    """
-    lw = jnp.clip(params.log_widths, LOG_SCALE_MIN, LOG_SCALE_MAX)
-    diag = jnp.clip(
-        jnp.diagonal(params.log_chol, axis1=-2, axis2=-1), LOG_SCALE_MIN, LOG_SCALE_MAX
-    )
-    widths = jnp.exp(lw + diag.mean(axis=-1))
-    return jnp.where(params.mask > 0, widths, 0.0)
+    return family_of(params).reward(params, states)
 
 
 _TRAINABLE = ("centres", "log_widths", "log_chol", "weights")

@@ -149,6 +149,19 @@ def test_corrupt_member(tmp_path):
         dm.load_demos(path)
 
 
+def test_member_that_is_not_npy(tmp_path):
+    # A zip member without the .npy format (numpy hands back raw bytes for it).
+    path = tmp_path / "demos.npz"
+    _write_raw(path, _raw(_demos()))
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr("rewards", b"not an array")  # shadows rewards.npy for np.load
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    assert "rewards" in names
+    with pytest.raises(dm.DemosError, match=r"field 'rewards' is not a numpy array"):
+        dm.load_demos(path)
+
+
 def test_missing_key(tmp_path):
     arrays = _raw(_demos())
     del arrays["truncations"]
@@ -223,6 +236,26 @@ def test_wrong_environment(tmp_path):
         dm.load_demos(path, env_name="seals/CartPole-v0")
 
 
+def test_unknown_environment_names_the_registry(tmp_path):
+    path = tmp_path / "u.npz"
+    d = _demos()
+    dm.save_demos(path, d._replace(metadata={**d.metadata, "environment": "NoSuch-v0"}))
+    dm.load_demos(path)  # fine without an environment to check against
+    with pytest.raises(
+        dm.DemosError,
+        match=r"^unknown environment 'NoSuch-v0'; known environments: .*CartPole-v1",
+    ):
+        dm.load_demos(path, env_name="NoSuch-v0")
+
+
+def test_validation_names_are_reexported():
+    from jaxirl import demos_validation as dv
+
+    for name in ("ARRAY_FIELDS", "FORMAT_VERSION", "REQUIRED_METADATA"):
+        assert getattr(dm, name) == getattr(dv, name)
+    assert dm.DemosError is dv.DemosError and dm.validate is dv.validate
+
+
 @pytest.mark.parametrize(
     "field, edit, message",
     [
@@ -273,7 +306,7 @@ def test_load_minari_needs_package():
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--env", "Acrobot-v1", "--out", "x.npz"], "unknown environment 'Acrobot-v1'"),
+        (["--env", "NoSuchEnv-v0", "--out", "x.npz"], "unknown environment 'NoSuchEnv-v0'"),
         (["--env", "CartPole-v1"], "required: --out"),
         (["--env", "CartPole-v1", "--out", "x.npz", "--episodes", "0"], "--episodes"),
         (["--env", "Pendulum-v1", "--out", "x.npz", "--max-steps", "201"], "[1, 200]"),
@@ -311,3 +344,32 @@ def test_make_demos_cartpole_end_to_end(tmp_path):
     assert back.metadata["expert_mean_return"] == 500.0
     assert back.metadata == d.metadata
     assert dm.expert_states(back).shape == (150, 4)
+
+
+@pytest.mark.parametrize("name", ["CartPole-v1", "Pendulum-v1"])
+def test_scripted_demonstrator_makes_a_valid_file(tmp_path, name):
+    from jaxirl import experts
+
+    path = tmp_path / "scripted.npz"
+    d = experts.make_demos(name, episodes=2, max_steps=30, seed=1, out=path,
+                           demonstrator="scripted")
+    back = dm.load_demos(path, env_name=name)
+    assert back.metadata == d.metadata and back.num_transitions == 60
+    assert back.metadata["policy"].startswith("scripted: ")
+    assert back.metadata["ppo_config"] is None
+    # 100 gymnasium episodes of the controller: CartPole 500; Pendulum about -149.
+    threshold = {"CartPole-v1": 499.0, "Pendulum-v1": -200.0}[name]
+    assert back.metadata["expert_mean_return"] >= threshold
+
+
+def test_scripted_demonstrator_needs_a_controller():
+    import dataclasses
+
+    import envs
+    from jaxirl import experts
+
+    spec = dataclasses.replace(envs.get_spec("CartPole-v1"), scripted_policy=None)
+    with pytest.raises(ValueError, match="no scripted demonstrator"):
+        experts.scripted_demonstrator(spec)
+    with pytest.raises(ValueError, match="unknown demonstrator"):
+        experts.make_demos("CartPole-v1", demonstrator="oracle")

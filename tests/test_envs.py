@@ -1,5 +1,7 @@
 """The environment ports: gymnasium parity, wrappers, jit/vmap, bad input."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,15 +35,80 @@ def _cartpole_states(rng, n):
     return np.concatenate([bulk, near])
 
 
-@pytest.mark.parametrize("name", envs.ENV_NAMES)
-def test_one_step_parity_with_gymnasium(name):
+def _gym_spec(name):
+    """The spec of ``name``; skips the test when it has no gymnasium original."""
+    spec = envs.get_spec(name)
+    if spec.gym_id is None:
+        pytest.skip(f"{name} has no gymnasium original")
+    return spec
+
+
+def _random_play(name, n_envs=16, steps=128, seed=0):
+    """Transitions of random play in the port (time limit, random auto-reset), as numpy
+    ``(pipeline_state, obs, action, next_obs, reward)`` ``[steps * n_envs, ...]``;
+    ``next_obs`` is the observation the step reached (before any reset)."""
+    spec = envs.get_spec(name)
+    env = envs.make_training_env(name, n_envs)
+    acts = spec.random_actions(np.random.default_rng(seed), steps * n_envs)
+    acts = acts.reshape((steps, n_envs) + acts.shape[1:])
+
+    def body(state, a):  # one batched step, recording the transition
+        nxt = env.step(state, a)
+        row = (state.pipeline_state, state.obs, a, nxt.info["final_obs"], nxt.reward)
+        return nxt, row
+
+    play = jax.jit(lambda s, a: jax.lax.scan(body, s, a)[1])
+    out = play(env.reset(jax.random.key(seed)), jnp.asarray(acts))
+    return tuple(np.asarray(x).reshape((steps * n_envs,) + x.shape[2:]) for x in out)
+
+
+@pytest.mark.parametrize("name", envs.env_names())
+def test_one_step_parity_over_the_state_grid(name):
+    # Uniform states over the spec's physical ranges, the spec's random actions.
+    spec = _gym_spec(name)
+    if spec.grid_ranges is None:
+        pytest.skip(f"{name} has no grid_ranges")
+    env = envs.make(name)
+    n_phys = env.reset(jax.random.key(0)).pipeline_state.shape[-1]
+    assert len(spec.grid_ranges) == n_phys  # grid coordinates = pipeline_state layout
     rng = np.random.default_rng(0)
-    if name == "Pendulum-v1":
-        states = _pendulum_states(rng, N_STATES)
-        actions = rng.uniform(-3, 3, (N_STATES, 1)).astype(np.float32)  # past the clip
-    else:
-        states = _cartpole_states(rng, N_STATES)
-        actions = rng.integers(0, 2, N_STATES).astype(np.int32)
+    lo, hi = np.asarray(spec.grid_ranges, np.float64).T
+    states = rng.uniform(lo, hi, (N_STATES, n_phys))
+    p = gym_adapter.step_parity(name, states, spec.random_actions(rng, N_STATES))
+    assert p.obs_rel.max() < 1e-4, p.obs_rel.max()
+    assert p.reward_rel.max() < 1e-4, p.reward_rel.max()
+    assert p.terminated_equal.all()
+
+
+@pytest.mark.parametrize("name", envs.env_names())
+def test_resynced_random_play_parity_with_gymnasium(name):
+    # Random play in the port from its resets, at least three episodes with the time
+    # limit; before every step gymnasium gets the port's state (float64), so this
+    # compares every step of real trajectories without drift.
+    spec = _gym_spec(name)
+    steps = 2 * spec.time_limit + 10
+    p = gym_adapter.resynced_parity(name, seed=0, steps=steps)
+    assert len(p.obs_rel) == steps
+    assert p.obs_rel.max() < 1e-4, p.obs_rel.max()
+    assert p.reward_rel.max() < 1e-4, p.reward_rel.max()
+    assert p.terminated_equal.all(), np.nonzero(~p.terminated_equal)[0]
+
+
+def test_pendulum_one_step_parity_past_the_clips():
+    rng = np.random.default_rng(0)
+    states = _pendulum_states(rng, N_STATES)
+    actions = rng.uniform(-3, 3, (N_STATES, 1)).astype(np.float32)  # past the clip
+    p = gym_adapter.step_parity("Pendulum-v1", states, actions)
+    assert p.obs_rel.max() < 1e-5, p.obs_rel.max()
+    assert p.reward_rel.max() < 1e-5, p.reward_rel.max()
+    assert p.terminated_equal.all()
+
+
+@pytest.mark.parametrize("name", ["CartPole-v1", "seals/CartPole-v0"])
+def test_cartpole_one_step_parity_at_the_thresholds(name):
+    rng = np.random.default_rng(0)
+    states = _cartpole_states(rng, N_STATES)
+    actions = rng.integers(0, 2, N_STATES).astype(np.int32)
     p = gym_adapter.step_parity(name, states, actions)
     assert p.obs_rel.max() < 1e-5, p.obs_rel.max()
     assert p.reward_rel.max() < 1e-5, p.reward_rel.max()
@@ -49,6 +116,58 @@ def test_one_step_parity_with_gymnasium(name):
     if name == "CartPole-v1":
         # The sample really straddles the thresholds.
         assert 0.1 < p.gym_terminated.mean() < 0.9
+
+
+def test_acrobot_one_step_parity_wrap_bound_and_goal():
+    # Angles over several turns (gymnasium's wrap loops more than once), velocities up
+    # to the bounds (bound clips after the RK4 step). float32 RK4 at the largest
+    # velocities: relative errors up to ~5e-5 (4.4e-5 measured over the grid); past the
+    # bounds up to ~3e-4 (see the float64 test below for exactness).
+    rng = np.random.default_rng(0)
+    vel = np.array([4 * np.pi, 9 * np.pi])
+    states = np.c_[
+        rng.uniform(-3 * np.pi, 3 * np.pi, (N_STATES, 2)),
+        rng.uniform(-vel, vel, (N_STATES, 2)),
+    ]
+    actions = rng.integers(0, 3, N_STATES).astype(np.int32)
+    p = gym_adapter.step_parity("Acrobot-v1", states, actions)
+    assert p.obs_rel.max() < 1e-4, p.obs_rel.max()
+    assert p.reward_rel.max() < 1e-5, p.reward_rel.max()
+    assert p.terminated_equal.all()
+    assert 0.1 < p.gym_terminated.mean() < 0.9  # the goal height is straddled
+    assert np.any(np.isclose(np.abs(p.gym_obs[:, 4:]), vel, rtol=1e-6))  # bound hit
+
+
+@pytest.mark.parametrize("book_or_nips", ["book", "nips"])
+def test_acrobot_dynamics_in_float64_equal_gymnasium(book_or_nips):
+    # In float64 the port's _dynamics is gymnasium's step to rounding (measured: 0.0):
+    # the float32 differences above are precision, not a formula. Angles over several
+    # turns and velocities past the bounds.
+    import gymnasium as gym
+
+    from envs import acrobot
+
+    params = acrobot.AcrobotParams(book_or_nips=book_or_nips)
+    gym_env = gym.make("Acrobot-v1", disable_env_checker=True)
+    gym_env.reset(seed=0)
+    gym_env.unwrapped.book_or_nips = book_or_nips
+    rng = np.random.default_rng(2)
+    vel = np.array([4 * np.pi, 9 * np.pi])
+    states = np.c_[
+        rng.uniform(-3 * np.pi, 3 * np.pi, (200, 2)),
+        rng.uniform(-1.2 * vel, 1.2 * vel, (200, 2)),
+    ]
+    actions = rng.integers(0, 3, 200)
+    want = []
+    for s, a in zip(states, actions):
+        gym_env.unwrapped.state = s.copy()
+        gym_env.step(int(a))
+        want.append(gym_env.unwrapped.state)
+    with jax.enable_x64(True):
+        dyn = jax.jit(jax.vmap(lambda s, a: acrobot._dynamics(params, s, a)))
+        got = np.asarray(dyn(jnp.asarray(states), jnp.asarray(actions, jnp.int32)))
+    assert got.dtype == np.float64
+    np.testing.assert_allclose(got, np.asarray(want), rtol=1e-12, atol=1e-12)
 
 
 def test_fixed_horizon_reward_rule_matches_cartpole_physics():
@@ -67,34 +186,75 @@ def test_fixed_horizon_reward_rule_matches_cartpole_physics():
     assert not np.asarray(out.done).any()
 
 
-@pytest.mark.parametrize("name", envs.ENV_NAMES)
+@pytest.mark.parametrize("name", envs.env_names())
 def test_episodes_track_gymnasium_until_float32_drift(name):
     # Synchronised once at the start, then each integrates alone (float32 vs float64).
     # Measured: Pendulum stays within 1e-4 for all 200 steps; CartPole (random actions)
-    # until it falls or for 70+ steps.
-    within = [gym_adapter.episode_parity(name, seed, 200)[0] for seed in range(3)]
-    lengths = [len(gym_adapter.episode_parity(name, seed, 200)[1]) for seed in range(3)]
+    # until it falls or for 70+ steps; Acrobot (random play stays low) all 200 steps.
+    _gym_spec(name)
+    runs = [gym_adapter.episode_parity(name, seed, 200) for seed in range(3)]
+    within, lengths = [w for w, _ in runs], [len(d) for _, d in runs]
     for w, n in zip(within, lengths):
         assert w >= min(n, 50), (within, lengths)
 
 
-@pytest.mark.parametrize("name", envs.ENV_NAMES)
+@pytest.mark.parametrize("name", envs.env_names())
 def test_vmap_equals_single_steps(name):
     env = envs.make(name)
     n = 1024
     keys = jax.random.split(jax.random.key(3), n)
     states = jax.vmap(env.reset)(keys)
-    if env.discrete_actions:
-        actions = jax.random.randint(jax.random.key(4), (n,), 0, 2)
-    else:
-        actions = jax.random.uniform(jax.random.key(4), (n, 1), minval=-2, maxval=2)
+    rng = np.random.default_rng(4)
+    actions = jnp.asarray(envs.get_spec(name).random_actions(rng, n))
     batched = jax.jit(jax.vmap(env.step))(states, actions)
     step = jax.jit(env.step)
     for i in range(0, n, 97):
-        single = step(jax.tree.map(lambda x: x[i], states), actions[i])
+        single = step(jax.tree.map(lambda x, i=i: x[i], states), actions[i])
         np.testing.assert_array_equal(batched.obs[i], single.obs)
         np.testing.assert_array_equal(batched.reward[i], single.reward)
         np.testing.assert_array_equal(batched.done[i], single.done)
+
+
+@pytest.mark.parametrize("name", envs.env_names())
+def test_spec_agrees_with_the_port(name):
+    # The spec's rewards, coordinate maps, grid and scripted controller against the
+    # port itself, on transitions of random play.
+    spec, env = envs.get_spec(name), envs.make(name)
+    assert spec.time_limit == getattr(env, "max_episode_steps", spec.time_limit)
+    phys, obs, act, next_obs, reward = _random_play(name)
+    assert obs.shape[1:] == (env.observation_size,) and obs.dtype == np.float32
+    assert phys.dtype == np.float32
+    if spec.transition_reward is not None:
+        r = np.asarray(spec.transition_reward(obs, act, next_obs))
+        np.testing.assert_allclose(r, reward, rtol=1e-4, atol=1e-4)
+    if spec.state_reward is not None:
+        assert np.asarray(spec.state_reward(obs)).shape == reward.shape
+    np.testing.assert_allclose(spec.phys_to_obs(phys), obs, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        spec.phys_to_obs(spec.obs_to_phys(obs)), obs, rtol=1e-5, atol=1e-5
+    )
+    if spec.grid_ranges is not None:
+        grid = spec.obs_grid(3)
+        assert grid.shape == (3 ** len(spec.grid_ranges), env.observation_size)
+    if spec.scripted_policy is not None:
+        a = np.asarray(spec.scripted_policy(obs[:8]))
+        s0 = env.reset(jax.random.key(0))
+        assert a.shape == act[:8].shape and a.dtype.kind == act.dtype.kind
+        if env.discrete_actions:
+            assert a.min() >= 0 and a.max() < env.action_size
+        jax.jit(jax.vmap(env.step, (None, 0))).lower(s0, jnp.asarray(a))  # accepted
+
+
+@pytest.mark.parametrize("name", envs.env_names())
+def test_wrong_action_shape_or_dtype_raises_at_trace_time(name):
+    env = envs.make(name)
+    state = env.reset(jax.random.key(0))
+    a = np.asarray(envs.get_spec(name).random_actions(np.random.default_rng(0), 1)[0])
+    with pytest.raises(ValueError, match="shape"):
+        jax.jit(env.step).lower(state, jnp.asarray(np.stack([a, a])))
+    wrong = a.astype(np.float32) if env.discrete_actions else a.astype(np.int32)
+    with pytest.raises(TypeError, match="dtype"):
+        jax.jit(env.step).lower(state, jnp.asarray(wrong))
 
 
 def test_time_limit_and_random_auto_reset():
@@ -142,13 +302,17 @@ def test_brax_first_state_reset_is_available():
 def test_registered_with_brax():
     from brax import envs as brax_envs
 
-    for name in envs.ENV_NAMES:
-        assert brax_envs.get_environment(name).observation_size in (3, 4)
+    for name in envs.env_names():
+        env = brax_envs.get_environment(name)
+        assert env.observation_size == envs.make(name).observation_size
+        obs = env.reset(jax.random.key(0)).obs
+        assert obs.shape == (env.observation_size,), name
 
 
 def test_unknown_env_lists_known():
-    with pytest.raises(ValueError, match="known environments: Pendulum-v1, CartPole-v1"):
-        envs.make("Acrobot-v1")
+    known = ", ".join(envs.env_names())
+    with pytest.raises(ValueError, match=f"known environments: {re.escape(known)}$"):
+        envs.make("NoSuchEnv-v0")
 
 
 @pytest.mark.parametrize(
@@ -204,7 +368,7 @@ def test_random_reset_gives_each_done_env_its_own_fresh_state(n_done):
 
 def test_vmapped_ppo_does_not_hang():
     # This program deadlocked XLA:CPU (all workers parked on a futex) until
-    # envs._xla_flags turned off the concurrency-optimised scheduler. Run it in a child
+    # envs._process turned off the concurrency-optimised scheduler. Run it in a child
     # process with a timeout so a regression fails instead of hanging the suite.
     import subprocess
     import sys

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import envs.reference as ref
+import envs
 from jaxirl.epic import epic_distance, pearson
 
 GAMMA = 0.9
@@ -64,14 +64,14 @@ def test_pendulum_state_reward_close_to_true_reward():
     th = rng.uniform(-np.pi, np.pi, 500)
     thd = rng.uniform(-8, 8, 500)
     obs = jnp.asarray(np.stack([np.cos(th), np.sin(th), thd], -1), jnp.float32)
-    acts = jnp.asarray(ref.sample_actions("Pendulum-v1", rng, 500))
+    spec = envs.get_spec("Pendulum-v1")
+    acts = jnp.asarray(spec.sample_actions(rng, 500))
     nxt = jnp.roll(obs, 1, 0)
 
-    def true(s, a, s2):
-        return ref.true_reward("Pendulum-v1", s, a, s2)
-
     def state_only(s, a, s2):
-        return ref.state_reward("Pendulum-v1", s)
+        return spec.state_reward(s)
+
+    true = spec.transition_reward
 
     d = epic_distance(true, state_only, obs, acts, nxt, obs, acts, gamma=0.99)
     assert float(d) < 0.01
@@ -87,21 +87,23 @@ def test_pearson_of_a_constant_is_nan_even_after_float_rounding():
 def test_epic_is_defined_on_seals_thanks_to_random_coverage(demo_file):
     """seals' true reward is 1 on every expert state; the random policy's falls give
     EPIC states where it is 0, so a reward that tells upright from fallen is close."""
-    from jaxirl import demos, widths
-    from jaxirl.evaluation import reward_agreement
-    from jaxirl.train import _transitions
+    from jaxirl import widths
+    from jaxirl.evaluation import random_transitions, reward_agreement
+    from jaxirl.pipeline import load_data
+    from jaxirl.run_config import RunConfig
 
-    obs, _, nxt = ref.random_transitions("seals/CartPole-v0", 8, 64, seed=0)
-    r = np.asarray(ref.true_reward("seals/CartPole-v0", obs, None, nxt))
+    spec = envs.get_spec("seals/CartPole-v0")
+    obs, _, nxt = random_transitions(spec, 8, 64, seed=0)
+    r = np.asarray(spec.transition_reward(obs, None, nxt))
     assert 0.0 < r.mean() < 1.0  # both upright and fallen states
-    demo = demos.load_demos(demo_file)
-    x = demos.expert_states(demo).astype(np.float32)
+    data = load_data(RunConfig(demos=demo_file).resolved())
+    x = data.expert_obs
     params = widths.init_rbf(x, 3, "cluster", seed=0)
     upright = params._replace(weights=jnp.ones(3))  # high near the expert's states
-    agree = reward_agreement("seals/CartPole-v0", upright, x, _transitions(demo))
+    agree = reward_agreement(spec, upright, x, data.transitions)
     assert agree["corr_expert"] is None  # constant true reward there
     anti = reward_agreement(
-        "seals/CartPole-v0", upright._replace(weights=-jnp.ones(3)), x, _transitions(demo)
+        spec, upright._replace(weights=-jnp.ones(3)), x, data.transitions
     )
     assert agree["epic"] is not None and anti["epic"] is not None
     assert agree["epic"] < 0.6 < anti["epic"]

@@ -8,8 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from typing import NamedTuple
+
 from jaxirl import config, irl, ppo, widths
-from jaxirl.reward import pad_rbf
+from jaxirl.families import POLY, RBF
+from jaxirl.families.base import RewardFamily
+from jaxirl.losses import feature_expectations
 
 ENV = "CartPole-v1"
 
@@ -29,7 +33,7 @@ def machine():
         ENV, warm_start=True, num_envs=4, num_steps=16, num_updates=2, num_minibatches=2
     )
     cfg = config.StaticConfig(env_name=ENV, ppo=tiny, rollout_envs=4, rollout_steps=20)
-    m = irl.make_irl(cfg)
+    m = irl.make_irl(cfg, RBF)
     return m, jax.jit(m.step)
 
 
@@ -44,14 +48,12 @@ def test_weight_update_is_algorithm_1(expert_obs):
     # SGD on L: w <- w + lr * (mu_E - mu_R), exactly (no L2, widths frozen).
     params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
     hp = config.make_hparams(lr=0.5)
-    opt_state = irl.make_optimizer(params, hp).init(params)
+    opt_state = irl.make_optimizer(RBF, params, hp).init(params)
     policy_obs = jnp.asarray(expert_obs[::-1][:200].reshape(20, 10, 4) + 0.4)
     w = jnp.ones((20, 10))
-    from jaxirl.losses import feature_expectations
-
-    mu_e, mu_p = feature_expectations(params, jnp.asarray(expert_obs), policy_obs, w)
+    mu_e, mu_p = feature_expectations(RBF, params, jnp.asarray(expert_obs), policy_obs, w)
     new, _, _ = irl.update_reward(
-        params, opt_state, params.log_widths, hp, jnp.asarray(expert_obs), policy_obs, w
+        RBF, params, opt_state, params, hp, jnp.asarray(expert_obs), policy_obs, w
     )
     np.testing.assert_allclose(new.weights, 0.5 * (mu_e - mu_p), rtol=1e-5, atol=1e-7)
     np.testing.assert_array_equal(new.log_widths, params.log_widths)
@@ -64,14 +66,14 @@ def test_learned_widths_stay_bounded_and_finite(expert_obs):
     # init +- log_width_range and pulled back by the regulariser: no collapse, no NaN.
     params = widths.init_rbf(expert_obs, 3, "learned", seed=0)
     hp = config.make_hparams(learn_widths=True, width_lr=0.2, lr=5.0)
-    opt_state = irl.make_optimizer(params, hp).init(params)
+    opt_state = irl.make_optimizer(RBF, params, hp).init(params)
     policy_obs = jnp.asarray(np.repeat(expert_obs[:3], 40, 0).reshape(12, 10, 4) + 0.3)
     w = jnp.ones((12, 10))
     ex = jnp.asarray(expert_obs)
-    step = jax.jit(irl.update_reward)
+    step = jax.jit(irl.update_reward, static_argnums=0)
     p = params
     for _ in range(300):
-        p, opt_state, loss = step(p, opt_state, params.log_widths, hp, ex, policy_obs, w)
+        p, opt_state, loss = step(RBF, p, opt_state, params, hp, ex, policy_obs, w)
     assert np.isfinite(float(loss))
     lo = params.log_widths - hp.log_width_range - 1e-6
     hi = params.log_widths + hp.log_width_range + 1e-6
@@ -119,8 +121,9 @@ def test_padded_k_equals_unpadded(machine, expert_obs):
     a, ma = step(s3, jnp.asarray(expert_obs))
     b, mb = step(s5, jnp.asarray(expert_obs))
     np.testing.assert_allclose(ma["gap"], mb["gap"], rtol=1e-5)
-    np.testing.assert_allclose(mb["weights"][:3], ma["weights"], rtol=1e-5, atol=1e-8)
-    np.testing.assert_array_equal(mb["weights"][3:], 0.0)
+    wa, wb = ma["reward_params"].weights, mb["reward_params"].weights
+    np.testing.assert_allclose(wb[:3], wa, rtol=1e-5, atol=1e-8)
+    np.testing.assert_array_equal(wb[3:], 0.0)
 
 
 def test_vmapped_step_equals_single_steps(machine, expert_obs):
@@ -140,7 +143,7 @@ def test_vmapped_step_equals_single_steps(machine, expert_obs):
 
 
 def test_poly_baseline_runs_through_the_same_loop(machine, expert_obs):
-    m, _ = machine
+    m = irl.make_irl(machine[0].cfg, POLY)
     poly = widths.init_poly(expert_obs)
     s = m.init(jax.random.key(0), poly, config.make_hparams())
     s2, met = jax.jit(m.step)(s, jnp.asarray(expert_obs))
@@ -165,3 +168,62 @@ def test_static_config_round_trips():
     assert config.StaticConfig.from_dict(cfg.to_dict()) == cfg
     hash(cfg)
     assert dataclasses.replace(cfg, rollout_envs=8) != cfg
+
+
+class ToyParams(NamedTuple):
+    """A third family, defined here only: ``R(s) = w . tanh(A s + b) + c``."""
+
+    proj: jax.Array  # [F, d], moved by the "shape" optimiser when widths may learn
+    offset: jax.Array  # [F]
+    weights: jax.Array  # [F]
+    bias: jax.Array  # []
+
+
+def _toy_features(p, s):
+    return jnp.tanh(jnp.asarray(s) @ p.proj.T + p.offset)
+
+
+TOY = RewardFamily(
+    name="toy-tanh",
+    params_type=ToyParams,
+    reward=lambda p, s: _toy_features(p, s) @ p.weights + p.bias,
+    features=_toy_features,
+    labels=lambda p: ToyParams("shape", "frozen", "weights", "frozen"),
+    mask_grads=lambda g, hp: g._replace(proj=g.proj * hp.width_mask),
+    penalties=lambda p, init, hp: (hp.width_reg * jnp.sum((p.proj - init.proj) ** 2),),
+    project=lambda p, init, hp: p._replace(proj=jnp.clip(p.proj, -10.0, 10.0)),
+    report=lambda p: {"proj_norm": jnp.linalg.norm(p.proj)},
+    meta=lambda p: {"features": int(p.weights.shape[0])},
+    template=lambda meta: None,
+)
+
+
+def test_a_third_family_runs_the_unchanged_irl_step(machine, expert_obs):
+    # make_irl takes any RewardFamily: jit and vmap over two seeds, Algorithm 1 on its
+    # weights (w0 = 0, so the first step is lr * (mu_E - mu_R) exactly), its "shape"
+    # parameters moving by Adam once the weights are non-zero.
+    m = irl.make_irl(machine[0].cfg, TOY)
+    rng = np.random.default_rng(0)
+    p0 = ToyParams(jnp.asarray(rng.normal(size=(6, 4)), jnp.float32), jnp.zeros(6),
+                   jnp.zeros(6), jnp.zeros(()))
+    hp = config.make_hparams(lr=0.5, learn_widths=True, width_lr=0.1)
+    ex = jnp.asarray(expert_obs)
+    states = jax.tree.map(lambda *x: jnp.stack(x),
+                          *[m.init(jax.random.key(i), p0, hp) for i in range(2)])
+    step = jax.jit(jax.vmap(m.step, (0, None)))
+    s1, m1 = step(states, ex)
+    s2, m2 = step(s1, ex)
+    assert np.all(np.isfinite(m2["gap"])) and np.all(m1["gap"] > 0)
+    assert m2["proj_norm"].shape == (2,)
+    np.testing.assert_allclose(m1["reward_params"].weights, s1.reward_params.weights)
+    assert not np.allclose(s1.reward_params.weights[0], s1.reward_params.weights[1])
+    np.testing.assert_array_equal(s1.reward_params.proj, states.reward_params.proj)
+    assert not np.allclose(s2.reward_params.proj, s1.reward_params.proj)
+    # One update on fixed "rollout" states is Algorithm 1 on the toy features too:
+    w = jnp.ones((4, 5))
+    pol = ex[:20].reshape(4, 5, 4) + 0.3
+    mu_e, mu_p = feature_expectations(TOY, p0, ex, pol, w)
+    new, _, _ = irl.update_reward(
+        TOY, p0, irl.make_optimizer(TOY, p0, hp).init(p0), p0, hp, ex, pol, w
+    )
+    np.testing.assert_allclose(new.weights, 0.5 * (mu_e - mu_p), rtol=1e-5, atol=1e-7)

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import envs
+
 from envs import gymnasium_adapter
 from jaxirl import ppo
 from jaxirl.types import Transition
@@ -64,6 +66,62 @@ def test_gae_bootstraps_truncation_not_termination():
     np.testing.assert_allclose(target, adv + values)
 
 
+@pytest.mark.parametrize("clip_value", [True, False])
+def test_ppo_loss_hand_computed_with_binding_clips(clip_value):
+    # Four samples, two actions, uniform new logits: logp_new = log 1/2 everywhere,
+    # entropy log 2. Old log-probs set so the ratios are r = (1.5, 0.5, 1.1, 0.9).
+    # A = (1, -1, 2, -2): mean 0, std sqrt(2.5) = s. With clip_eps 0.2:
+    #   i0: r a = 1.5/s, clip 1.2/s -> 1.2/s (clip binds)
+    #   i1: r a = -0.5/s, clip -0.8/s -> -0.8/s (clip binds)
+    #   i2: 2.2/s, i3: -1.8/s (inside the clip range)
+    # actor = -(1.2 - 0.8 + 2.2 - 1.8) / (4 s) = -0.2 / sqrt(2.5) = -0.126491106.
+    # Values: old 0, new (0.1, 0.5, -0.3, 0), target (1, 1, -1, 0):
+    #   unclipped errors (0.81, 0.25, 0.49, 0); clipped new (0.1, 0.2, -0.2, 0)
+    #   gives (0.81, 0.64, 0.64, 0); the max is (0.81, 0.64, 0.64, 0).
+    #   value = 0.5 * 2.09 / 4 = 0.26125 (clip_value), 0.5 * 1.55 / 4 = 0.19375.
+    # approx_kl = mean(r - 1 - log r) = 0.0744330; clip_frac = 2/4.
+    cfg = ppo.PPOConfig(
+        clip_eps=0.2, vf_coef=0.5, ent_coef=0.01, clip_value=clip_value
+    )
+    r = np.array([1.5, 0.5, 1.1, 0.9], np.float32)
+    params = {
+        "logits": jnp.zeros((4, 2)),
+        "value": jnp.array([0.1, 0.5, -0.3, 0.0]),
+    }
+    mb = ppo.PPOBatch(
+        obs_in=jnp.zeros((4, 1)),
+        action=jnp.array([0, 1, 0, 1], jnp.int32),
+        logp=jnp.asarray(np.log(0.5) - np.log(r)),
+        value=jnp.zeros(4),
+        advantage=jnp.array([1.0, -1.0, 2.0, -2.0]),
+        target=jnp.array([1.0, 1.0, -1.0, 0.0]),
+    )
+
+    def apply_fn(p, obs_in):
+        return p["logits"], p["value"]
+
+    total, aux = ppo.compute_ppo_loss(apply_fn, params, mb, cfg, True)
+    value_loss = 0.26125 if clip_value else 0.19375
+    expected = {
+        "actor_loss": -0.126491106,
+        "value_loss": value_loss,
+        "entropy": 0.693147181,
+        "approx_kl": 0.0744330,
+        "clip_frac": 0.5,
+        "total_loss": -0.126491106 + 0.5 * value_loss - 0.01 * 0.693147181,
+    }
+    for name, want in expected.items():
+        np.testing.assert_allclose(aux[name], want, atol=2e-6, err_msg=name)
+    np.testing.assert_allclose(total, expected["total_loss"], atol=2e-6)
+    # Clipped samples pass no policy gradient (and the entropy's is 0 at uniform
+    # logits); the others do.
+    grads, _ = jax.grad(ppo.compute_ppo_loss, argnums=1, has_aux=True)(
+        apply_fn, params, mb, cfg, True
+    )
+    np.testing.assert_array_equal(grads["logits"][:2], 0.0)
+    assert np.all(np.abs(np.asarray(grads["logits"][2:])) > 1e-3)
+
+
 def test_running_stats_match_numpy():
     rng = np.random.default_rng(0)
     xs = [rng.normal(3.0, 2.0, size=(n, 3)).astype(np.float32) for n in (5, 40, 7)]
@@ -88,8 +146,8 @@ def test_config_validation_and_defaults():
     with pytest.raises(ValueError, match="num_minibatches"):
         ppo.PPOConfig(num_envs=3, num_steps=5, num_minibatches=2)
     with pytest.raises(ValueError, match="unknown environment"):
-        ppo.default_config("MountainCar-v0")
-    for name in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1"):
+        ppo.default_config("NoSuchEnv-v0")
+    for name in envs.env_names():
         cfg = ppo.default_config(name)
         hash(cfg)  # static: usable as a jit static argument
         assert not ppo.default_config(name, warm_start=True).anneal_lr

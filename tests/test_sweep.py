@@ -8,24 +8,27 @@ import sys
 import numpy as np
 import pytest
 
-from jaxirl import demos, sweep, train
+from jaxirl import pipeline, runs, train, widths
+from jaxirl.families import RBF
+from jaxirl.run_config import RunConfig, run_keys
 
 SETTINGS = dict(epochs=2, ppo_updates=3, eval_episodes=2, baseline=False)
 
 
 @pytest.fixture(scope="module")
 def small_sweep(demo_file, tmp_path_factory):
-    rc = train.RunConfig(demos=demo_file, out="unused", **SETTINGS).resolved()
+    rc = RunConfig(demos=demo_file, out="unused", **SETTINGS).resolved()
     out = tmp_path_factory.mktemp("sweep")
-    cfg = sweep.SweepConfig(run=rc, ks=(2, 3), width_methods=("cluster", "learned"),
-                            seeds=2, out=str(out))
-    return cfg, sweep.run_sweep(cfg, progress=False)
+    cfg = runs.SweepConfig(run=rc, ks=(2, 3), width_methods=("cluster", "learned"),
+                           seeds=2, out=str(out))
+    return cfg, runs.sweep(cfg, progress=False)
 
 
 def test_sweep_outputs_and_table(small_sweep):
     cfg, res = small_sweep
     assert len(res["rows"]) == 4
-    for f in ("table.md", "table.csv", "table_i.json", "gaps.png", "config.json"):
+    for f in ("table.md", "table.csv", "table_i.json", "gaps.png", "config.json",
+              "metrics.npz"):
         assert os.path.exists(os.path.join(cfg.out, f)), f
     assert res["metrics"]["gap"].shape == (2, 8)  # epochs x (2 methods * 2 K * 2 seeds)
     t = res["table_i"]
@@ -35,7 +38,7 @@ def test_sweep_outputs_and_table(small_sweep):
 def test_configuration_equals_single_run(small_sweep, demo_file, tmp_path):
     # Configuration (learned, K=3, seed 1) of the sweep against `jaxirl.train` alone.
     cfg, res = small_sweep
-    i = sweep.configurations(cfg).index(("learned", 3, 1))
+    i = runs.configurations(cfg).index(("learned", 3, 1))
     out = tmp_path / "single"
     args = ["--demos", demo_file, "--out", str(out), "--k", "3", "--seed", "1",
             "--width-method", "learned", "--epochs", "2", "--ppo-updates", "3",
@@ -46,29 +49,24 @@ def test_configuration_equals_single_run(small_sweep, demo_file, tmp_path):
         for k in ("gap", "loss", "rollout_return"):
             np.testing.assert_allclose(res["metrics"][k][e, i], row[k], rtol=2e-3,
                                        atol=1e-5, err_msg=k)
-        np.testing.assert_allclose(res["metrics"]["weights"][e, i][:3], row["weights"],
-                                   rtol=2e-3, atol=1e-6)
+        np.testing.assert_allclose(res["metrics"]["reward_params"].weights[e, i][:3],
+                                   row["reward_params"]["weights"], rtol=2e-3, atol=1e-6)
 
 
 @pytest.mark.parametrize("chunk_size", [3, 1])
 def test_chunked_sweep_equals_whole(small_sweep, chunk_size):
     # 3: equal chunks, the last padded; 1: the unbatched step, one configuration a call.
-    import jax
-
     cfg, res = small_sweep
-    from jaxirl import widths
-
     rc = cfg.run
-    demo = train.load_or_make_demos(rc)
-    expert = demos.expert_states(demo)
-    machine, _, _ = train.make_machine(rc)
-    confs = sweep.configurations(cfg)
-    states = sweep._stack([
-        machine.init(jax.random.key(s), widths.init_rbf(expert, k, m, s, k_max=3),
-                     train.run_hparams(rc, m == "learned"))
-        for m, k, s in confs
+    expert = pipeline.load_data(rc).expert_obs
+    machine = pipeline.make_machine(rc, RBF)
+    states = pipeline.stack([
+        machine.irl.init(run_keys(s).irl, widths.init_rbf(expert, k, m, s, k_max=3),
+                         pipeline.run_hparams(rc, m == "learned"))
+        for m, k, s in runs.configurations(cfg)
     ])
-    _, chunked = sweep.run_stacked(machine.step, states, expert, rc.epochs, chunk_size)
+    _, chunked = pipeline.run_epochs(machine.irl.step, states, expert, rc.epochs,
+                                     chunk_size)
     np.testing.assert_allclose(chunked["gap"], res["metrics"]["gap"], rtol=2e-3, atol=1e-6)
 
 
@@ -81,17 +79,19 @@ def test_four_cpu_devices_give_the_same_numbers(small_sweep, demo_file, tmp_path
     code = (
         "import json, sys, numpy as np\n"
         "import jax, jaxirl\n"
-        "from jaxirl import demos, sweep, train, widths\n"
+        "from jaxirl import pipeline, runs, widths\n"
+        "from jaxirl.families import RBF\n"
+        "from jaxirl.run_config import RunConfig\n"
         "assert len(jax.devices()) == 4, jax.devices()\n"
-        f"rc = train.RunConfig(demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
-        f"cfg = sweep.SweepConfig(run=rc, ks=(2, 3), width_methods=('cluster', 'learned'),"
+        f"rc = RunConfig(demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
+        f"cfg = runs.SweepConfig(run=rc, ks=(2, 3), width_methods=('cluster', 'learned'),"
         f" seeds=2, out={str(tmp_path)!r})\n"
-        "r = sweep.run_sweep(cfg, progress=False)\n"
-        "machine, _, _ = train.make_machine(rc)\n"
-        "expert = demos.expert_states(train.load_or_make_demos(rc))\n"
-        "s = machine.init(jax.random.key(0), widths.init_rbf(expert, 3, 'cluster', 0),"
-        " train.run_hparams(rc, False))\n"
-        "final, _ = sweep.run_stacked(machine.step, sweep._stack([s] * 8), expert, 1)\n"
+        "r = runs.sweep(cfg, progress=False)\n"
+        "machine = pipeline.make_machine(rc, RBF)\n"
+        "expert = pipeline.load_data(rc).expert_obs\n"
+        "s = machine.irl.init(jax.random.key(0), widths.init_rbf(expert, 3, 'cluster', 0),"
+        " pipeline.run_hparams(rc, False))\n"
+        "final, _ = pipeline.run_epochs(machine.irl.step, pipeline.stack([s] * 8), expert, 1)\n"
         "sh = final.epoch.sharding\n"
         "assert len(sh.device_set) == 4 and not sh.is_fully_replicated, sh\n"
         "assert r['table_i']['devices'] == 4\n"

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from flax import traverse_util
 
 import jaxirl
 from envs.gymnasium_adapter import run_episodes
@@ -48,8 +49,10 @@ def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, caps
     b = [json.loads(x) for x in open(part / "metrics.jsonl")]
     assert len(a) == len(b) == 3
     for ra, rb in zip(a, b):
-        for k in ra:
-            np.testing.assert_allclose(ra[k], rb[k], rtol=1e-6, err_msg=k)
+        fa, fb = (traverse_util.flatten_dict(r, sep="/") for r in (ra, rb))
+        assert fa.keys() == fb.keys()
+        for k in fa:
+            np.testing.assert_allclose(fa[k], fb[k], rtol=1e-6, err_msg=k)
     ta, tb = (json.load(open(d / "table_row.json")) for d in (full, part))
     assert ta["returns"] == tb["returns"] and ta["final_gap"] == tb["final_gap"]
     # The saved reward loads as a pure function of raw observations.
@@ -85,7 +88,7 @@ def _bad_pendulum_demos(tmp_path):
         ("method", "unknown width method 'wide'; valid methods: fixed, density"),
         ("k", "K"),
         ("missing", "no-such-file.npz"),
-        ("env", "unknown environment 'Acrobot-v1'"),
+        ("env", "unknown environment 'NoSuchEnv-v0'"),
         ("coverage", "--coverage must be a finite number >= 0"),
     ],
 )
@@ -101,7 +104,7 @@ def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, 
     elif case == "missing":
         args[1] = str(tmp_path / "no-such-file.npz")
     elif case == "env":
-        args += ["--env", "Acrobot-v1"]
+        args += ["--env", "NoSuchEnv-v0"]
     elif case == "coverage":
         args += ["--coverage", "-1"]
     proc = subprocess.run(

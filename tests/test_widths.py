@@ -107,7 +107,7 @@ def test_fixed_is_median_heuristic_and_learned_equals_cluster() -> None:
 
 
 def _resting_expert(seed: int = 0) -> np.ndarray:
-    """Pendulum-like states: most rest at one point, the rest swing far from it."""
+    """A resting expert: most states pile up at one point, the rest swing far off."""
     rng = np.random.default_rng(seed)
     rest = 0.02 * rng.normal(size=(800, 2))
     swings = [m + rng.normal(size=(100, 2)) for m in ([-8.0, 4.0], [-8.0, -4.0])]
@@ -120,8 +120,9 @@ def test_coverage_floor_widens_kernels_of_a_resting_expert(method: str) -> None:
     raw = init_rbf_info(x, 3, method, seed=0, coverage=0.0)
     info = init_rbf_info(x, 3, method, seed=0)
     centres = np.asarray(info.params.centres)
-    rest = int(np.argmin(np.linalg.norm(centres * np.asarray(
-        info.params.standardiser.std) + np.asarray(info.params.standardiser.mean), axis=1)))
+    mean = np.asarray(info.params.standardiser.mean)
+    std = np.asarray(info.params.standardiser.std)
+    rest = int(np.argmin(np.linalg.norm(centres * std + mean, axis=1)))
     floors = coverage_floors(centres, COVERAGE)
     if method != "density":  # density rescales to the (degenerate) median heuristic
         assert raw.widths[rest] < 0.05 * floors[rest]  # the needle the floor fixes
@@ -133,8 +134,7 @@ def test_coverage_floor_widens_kernels_of_a_resting_expert(method: str) -> None:
     # the resting kernel is far from 0 (it is ~0 without the floor).
     nb = int(np.argsort(np.linalg.norm(centres - centres[rest], axis=1))[1])
     mid = (0.5 * (centres[rest] + centres[nb]))[None]
-    mid_raw = mid * np.asarray(info.params.standardiser.std) + np.asarray(
-        info.params.standardiser.mean)
+    mid_raw = mid * std + mean
     phi = np.asarray(features(info.params, jnp.asarray(mid_raw, jnp.float32)))[0]
     phi_raw = np.asarray(features(raw.params, jnp.asarray(mid_raw, jnp.float32)))[0]
     assert phi[rest] > 0.1 and phi_raw[rest] < 1e-3
@@ -270,3 +270,14 @@ def test_check_k_and_candidates() -> None:
     for bad in ([], [1, 2], [2, 2.5], "23", [2, 2], None, 3, [True, 3]):
         with pytest.raises(ValueError, match="candidates"):
             check_candidates(bad)
+
+
+def test_clustering_and_width_helpers_are_reexported() -> None:
+    from jaxirl import clustering, width_rules, widths
+
+    for name in ("SKLEARN_THREADS", "estimate_intrinsic_dim", "kmeans_fit"):
+        assert getattr(widths, name) == getattr(clustering, name)
+    for name in ("DENSITY_KNN", "MEDIAN_SUBSAMPLE", "MIN_WIDTH", "coverage_floors"):
+        assert getattr(widths, name) == getattr(width_rules, name)
+    assert widths.median_heuristic is width_rules.median_heuristic
+    assert set(widths.__all__) <= set(dir(widths))

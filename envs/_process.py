@@ -1,4 +1,19 @@
-"""Works around an XLA:CPU deadlock before JAX's CPU backend starts.
+"""The toolkit's process-wide side effects, all of them, in this one module.
+
+Importing ``envs`` (and so ``jaxirl``) runs this first, and it does two things:
+
+1. **An XLA flag.** It appends ``--xla_cpu_enable_concurrency_optimized_scheduler=false``
+   to ``XLA_FLAGS`` (unless the user set that flag), as a guard against an XLA:CPU
+   deadlock described below. It only takes effect if JAX's backend has not started
+   yet, so import ``envs`` or ``jaxirl`` before running JAX code (a warning says so
+   otherwise).
+2. **Quiet brax import.** ``brax.envs`` imports MuJoCo's MJX, which prints "Failed to
+   import warp" to stdout when the optional warp backend is absent; the import is done
+   here once with stdout redirected (``brax_envs``).
+
+Nothing else in ``envs`` or ``jaxirl`` changes the process's state on import.
+
+The deadlock:
 
 With jaxlib 0.10 on this 2-core CPU, some vmapped programs compile and then never
 finish: every XLA worker parks on a futex. We saw it with 2-4 seeds of CartPole PPO,
@@ -7,13 +22,13 @@ initialiser under vmap; ``jaxirl.ppo.orthogonal`` now avoids QR). Turning off XL
 concurrency-optimised scheduler also removed the hang in every case we reproduced, so
 it stays on as a guard for the other batched linear algebra a sweep runs (the
 triangular solves of the RBF features); see
-tests/test_envs.py::test_vmapped_ppo_does_not_hang. The
-flag is appended to ``XLA_FLAGS`` unless the user set it; it only takes effect if the
-backend has not started yet, so import ``envs`` or ``jaxirl`` before running JAX code.
+tests/test_envs.py::test_vmapped_ppo_does_not_hang.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import warnings
 
@@ -39,4 +54,13 @@ def apply() -> None:
         )
 
 
+def _import_brax_envs():
+    """``brax.envs``, imported with its MJX message to stdout swallowed."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        from brax import envs
+
+    return envs
+
+
 apply()
+brax_envs = _import_brax_envs()

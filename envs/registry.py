@@ -1,0 +1,68 @@
+"""The registry: every environment the toolkit runs, by name, validated in one place.
+
+Adding an environment is its module (a ``brax.envs.Env`` and its ``EnvSpec``) and one
+line in the tuple below; ``register`` adds one at run time (a user's own), and
+``get_spec`` also takes a ``brax.envs.Env`` object with no entry at all.
+"""
+
+from __future__ import annotations
+
+from brax.envs.base import Env
+
+from envs import acrobot, cartpole, mountain_car, pendulum
+from envs._process import brax_envs
+from envs.spec import EnvSpec
+
+_SPECS: dict[str, EnvSpec] = {}
+
+
+def register(spec: EnvSpec) -> EnvSpec:
+    """Adds (or replaces) an environment, here and in brax's registry; returns it."""
+    _SPECS[spec.name] = spec
+    brax_envs.register_environment(spec.name, spec.make)
+    return spec
+
+
+for _spec in (
+    pendulum.SPEC, cartpole.SPEC, cartpole.SEALS_SPEC, acrobot.SPEC,
+    mountain_car.SPEC, mountain_car.CONTINUOUS_SPEC, mountain_car.SEALS_SPEC,
+):
+    register(_spec)
+
+
+def env_names() -> tuple[str, ...]:
+    """The registered names, in registration order."""
+    return tuple(_SPECS)
+
+
+_WRAPPED: dict[int, tuple[Env, EnvSpec]] = {}
+
+
+def spec_of_env(env: Env) -> EnvSpec:
+    """A minimal spec of a user's own ``brax.envs.Env`` object (no registry entry):
+    its class name, the object itself as constructor, ``env.max_episode_steps`` (or
+    1000) as time limit; one spec per object, so compiled programs are shared."""
+    if id(env) not in _WRAPPED:
+        limit = int(getattr(env, "max_episode_steps", 1000))
+        spec = EnvSpec(name=type(env).__name__, make=lambda **_: env, time_limit=limit)
+        _WRAPPED[id(env)] = (env, spec)  # the env is kept alive with its id
+    return _WRAPPED[id(env)][1]
+
+
+def get_spec(env: str | EnvSpec | Env) -> EnvSpec:
+    """The spec of a registered name; a spec passes through, a ``brax.envs.Env`` object
+    gets a minimal one (``spec_of_env``).
+
+    Raises:
+      ValueError: naming the unknown environment and the known ones.
+    """
+    if isinstance(env, EnvSpec):
+        return env
+    if isinstance(env, Env):
+        return spec_of_env(env)
+    try:
+        return _SPECS[env]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}"
+        ) from None

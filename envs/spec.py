@@ -1,0 +1,148 @@
+"""``EnvSpec``: everything the toolkit knows about one environment, in one value.
+
+Each environment module (``envs/pendulum.py``, ``envs/cartpole.py``, ...) ends with its
+``SPEC``; ``envs/registry.py`` lists them. Nothing in ``jaxirl/`` names an environment:
+the IRL pipeline, PPO, the evaluation, the figures and the gymnasium adapter read what
+they need from the spec (gymnax's ``registration.py`` plays the same role there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from brax.envs.base import Env
+
+
+@dataclasses.dataclass(frozen=True)
+class IRLDefaults:
+    """The IRL run's settings for an environment (the report's, where it has them).
+
+    Attributes:
+      demo_episodes: episodes of the generated demonstrations.
+      demo_steps: steps per demonstration episode (also the IRL rollout length).
+      k_candidates: the bandit's arms (numbers of RBF centres).
+      bandit_trials: bandit pulls.
+      epochs: IRL epochs.
+      ppo_updates: warm-started PPO updates per IRL epoch.
+    """
+
+    demo_episodes: int
+    demo_steps: int
+    k_candidates: tuple[int, ...]
+    bandit_trials: int
+    epochs: int
+    ppo_updates: int
+
+
+GENERIC_IRL = IRLDefaults(
+    demo_episodes=10, demo_steps=200, k_candidates=(2, 3, 4, 5), bandit_trials=10,
+    epochs=5, ppo_updates=20,
+)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class EnvSpec:
+    """One environment, as the toolkit needs it.
+
+    Hashed and compared by identity (it holds functions and a dict), so a spec can be a
+    static argument of ``jax.jit``. Only ``name``, ``make`` and ``time_limit`` are
+    required (a user's own ``brax.envs.Env``): without ``gym_id`` every episode runs in
+    the JAX environment; without ``state_reward`` / ``transition_reward`` / grid the
+    learned reward's correlations, EPIC and reward figures are skipped; without
+    ``sample_actions``, random actions are uniform over the env's actions (integers
+    below ``action_size`` if ``discrete_actions``, else ``[-1, 1]^action_size``).
+
+    Attributes:
+      name: the registry name (``--env``).
+      make: constructor of the bare ``brax.envs.Env`` (no time limit, no auto-reset);
+        keyword arguments go to it (e.g. ``params=``).
+      time_limit: episode length of the original (gymnasium's ``TimeLimit``; seals'
+        fixed horizon).
+      gym_id: the gymnasium id whose physics the port copies, or None when there is no
+        gymnasium original (evaluation then runs in the JAX environment).
+      gym_wrapper: applied to ``gym.make(gym_id)`` to turn it into this variant (seals'
+        fixed horizon on CartPole-v1's physics), or None.
+      sample_actions: ``(rng: np.random.Generator, n) -> [n, ...]`` uniform random
+        actions (EPIC's action coverage, random play in parity tests).
+      transition_reward: ``(obs, action, next_obs) -> [...]`` the true reward, as the
+        original pays it, pure JAX.
+      state_reward: ``obs [..., d] -> [...]`` the true reward as a function of the state
+        alone (for correlations with a state-only learned reward, and the figures).
+      grid_ranges: ``[(lo, hi)]`` per physical coordinate: the evaluation grid and the
+        plotted slice cover these.
+      grid_points: points per axis of the evaluation grid.
+      slice_axes: the two physical coordinates of the plotted slice (the others 0).
+      slice_labels: their names.
+      phys_to_obs: ``phys [..., p] -> obs [..., d]`` (numpy).
+      obs_to_phys: its inverse, ``obs [..., d] -> phys [..., p]`` (numpy).
+      ppo: ``PPOConfig`` fields that make a PPO expert on this environment (default:
+        ``PPOConfig``'s own defaults).
+      irl: the run defaults (``IRLDefaults``; default: ``GENERIC_IRL``).
+      scripted_policy: a hand-written demonstrator, ``obs [N, d] (numpy) -> actions
+        [N, ...]``, that is not PPO (``jaxirl.experts --demonstrator scripted``), or
+        None.
+    """
+
+    name: str
+    make: Callable[..., Env]
+    time_limit: int
+    sample_actions: Callable[[np.random.Generator, int], np.ndarray] | None = None
+    transition_reward: Callable[[Any, Any, Any], Any] | None = None
+    state_reward: Callable[[Any], Any] | None = None
+    grid_ranges: tuple[tuple[float, float], ...] | None = None
+    slice_axes: tuple[int, int] = (0, 1)
+    slice_labels: tuple[str, str] = ("s[0]", "s[1]")
+    ppo: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    irl: IRLDefaults = None  # GENERIC_IRL, set in __post_init__
+    gym_id: str | None = None
+    gym_wrapper: Callable[[Any], Any] | None = None
+    grid_points: int = 9
+    phys_to_obs: Callable[[np.ndarray], np.ndarray] = lambda phys: phys
+    obs_to_phys: Callable[[np.ndarray], np.ndarray] = lambda obs: obs
+    scripted_policy: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def __post_init__(self):
+        if self.irl is None:
+            object.__setattr__(self, "irl", GENERIC_IRL)
+
+    def random_actions(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` uniform random actions (``sample_actions``, or from the env's sizes)."""
+        if self.sample_actions is not None:
+            return self.sample_actions(rng, n)
+        env = self.make()
+        if env.discrete_actions:
+            return rng.integers(0, env.action_size, n).astype(np.int32)
+        return rng.uniform(-1.0, 1.0, (n, env.action_size)).astype(np.float32)
+
+    @property
+    def slug(self) -> str:
+        """The name as a file-name part (``seals/CartPole-v0`` -> ``seals-CartPole-v0``)."""
+        return self.name.replace("/", "-")
+
+    def obs_grid(self, points_per_axis: int | None = None) -> np.ndarray:
+        """A uniform grid over the physical state space, as observations ``[G, d]``."""
+        n = points_per_axis or self.grid_points
+        axes = [np.linspace(lo, hi, n) for lo, hi in self.grid_ranges]
+        phys = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+        return self.phys_to_obs(phys.reshape(-1, len(axes))).astype(np.float32)
+
+    def obs_slice(self, n: int = 61):
+        """The 2-D slice plotted: ``(obs [n, n, d], x_axis, y_axis, (x_label, y_label))``.
+
+        The two ``slice_axes`` span their ranges; every other physical coordinate is 0.
+        """
+        (i, j), ranges = self.slice_axes, self.grid_ranges
+        xs, ys = np.linspace(*ranges[i], n), np.linspace(*ranges[j], n)
+        gx, gy = np.meshgrid(xs, ys, indexing="xy")
+        phys = np.zeros(gx.shape + (len(ranges),))
+        phys[..., i], phys[..., j] = gx, gy
+        obs = self.phys_to_obs(phys).astype(np.float32)
+        return obs, xs, ys, self.slice_labels
+
+    def slice_coordinates(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observations ``[N, d]`` projected onto the plotted slice's two axes."""
+        phys = self.obs_to_phys(np.asarray(obs))
+        return phys[..., self.slice_axes[0]], phys[..., self.slice_axes[1]]

@@ -1,0 +1,49 @@
+"""Reward families: the interface (``base.RewardFamily``), the built-in RBF and
+polynomial families, and the lookup from a name or a parameter pytree to its family."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from jaxirl.families.base import RewardFamily
+from jaxirl.families.poly import POLY, PolyParams
+from jaxirl.families.rbf import RBF, RBFParams
+
+_FAMILIES: dict[str, RewardFamily] = {f.name: f for f in (RBF, POLY)}
+
+
+def register_family(family: RewardFamily) -> RewardFamily:
+    """Makes a family known to ``get_family``/``family_of`` (saved rewards, ``reward``)."""
+    _FAMILIES[family.name] = family
+    return family
+
+
+def get_family(name: str) -> RewardFamily:
+    """The family called ``name``."""
+    try:
+        return _FAMILIES[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown reward family {name!r}; known: {', '.join(_FAMILIES)}"
+        ) from None
+
+
+def family_of(params: Any) -> RewardFamily:
+    """The family whose parameter type ``params`` is."""
+    for family in _FAMILIES.values():
+        if isinstance(params, family.params_type):
+            return family
+    known = ", ".join(f.params_type.__name__ for f in _FAMILIES.values())
+    raise TypeError(f"params must be one of {known}; got {type(params).__name__}")
+
+
+__all__ = [
+    "POLY",
+    "RBF",
+    "PolyParams",
+    "RBFParams",
+    "RewardFamily",
+    "family_of",
+    "get_family",
+    "register_family",
+]

@@ -1,0 +1,186 @@
+"""The RBF reward family: ``R(s) = w . phi(standardise(s)) + b`` (METHOD.md section 1).
+
+Isotropic and covariance-aware kernels share one parametrisation (see
+``jaxirl.features``); K is padded to ``K_max`` with a mask, so one compiled step serves
+every K and width method. ``bias`` is a constant offset the IRL loop never trains (the
+feature-matching loss has gradient ``1 - 1 = 0`` in it); it lets a constant-reward
+control share shapes with a learned reward (weights 0, bias 1).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxirl.checks import is_int
+from jaxirl.families.base import RewardFamily, standardised_rows
+from jaxirl.features import LOG_SCALE_MAX, LOG_SCALE_MIN, Standardiser, rbf_features
+
+
+class RBFParams(NamedTuple):
+    """Parameters of an RBF reward (a pytree; every leaf an array).
+
+    Attributes:
+        centres: ``[K_max, d]`` centres in standardised units.
+        log_widths: ``[K_max]`` log isotropic scales (clamped to ``[-7, 7]`` in
+            use).
+        log_chol: ``[K_max, d, d]`` Cholesky parametrisation of the kernel shape
+            (see :mod:`jaxirl.features`); zeros for isotropic kernels.
+        weights: ``[K_max]`` reward weights (unconstrained sign).
+        bias: ``[]`` constant offset, never trained.
+        mask: ``[K_max]`` 1 for live centres, 0 for padding.
+        standardiser: expert :class:`~jaxirl.features.Standardiser`
+            (``mean [d]``, ``std [d]``).
+    """
+
+    centres: jax.Array
+    log_widths: jax.Array
+    log_chol: jax.Array
+    weights: jax.Array
+    bias: jax.Array
+    mask: jax.Array
+    standardiser: Standardiser
+
+
+def features(params: RBFParams, states: jax.Array) -> jax.Array:
+    """``[..., K_max]`` RBF features of raw states ``[d]`` or ``[..., d]``."""
+    z, lead = standardised_rows(params.standardiser, states)
+    if jnp.shape(params.centres)[-1] != z.shape[-1]:
+        raise ValueError(
+            f"RBFParams inconsistent: centres {jnp.shape(params.centres)} but "
+            f"standardiser has d={z.shape[-1]}"
+        )
+    phi = jax.vmap(
+        lambda zi: rbf_features(
+            zi, params.centres, params.log_widths, params.log_chol, params.mask
+        )
+    )(z)
+    return phi.reshape(lead + phi.shape[-1:])
+
+
+def reward(params: RBFParams, states: jax.Array) -> jax.Array:
+    """``[...]`` reward ``weights . phi + bias`` of raw states ``[..., d]``."""
+    return features(params, states) @ params.weights + params.bias
+
+
+def pad_rbf(params: RBFParams, k_max: int) -> RBFParams:
+    """Pad an RBF reward from ``K`` to ``k_max`` centres.
+
+    Padded slots get mask 0, weight 0 and finite dummies (centre 0, log-width 0,
+    log_chol 0); the reward is unchanged.
+
+    Args:
+        params: ``RBFParams`` with ``K`` slots.
+        k_max: target number of slots, ``>= K``.
+
+    Returns:
+        ``RBFParams`` with ``K_max = k_max`` slots.
+    """
+    k = jnp.shape(params.centres)[0]
+    if not is_int(k_max) or k_max < k:
+        raise ValueError(f"k_max must be an int >= K={k}; got {k_max!r}")
+    extra = int(k_max) - k
+
+    def pad(x: jax.Array) -> jax.Array:
+        x = jnp.asarray(x)
+        widths = [(0, extra)] + [(0, 0)] * (x.ndim - 1)
+        return jnp.pad(x, widths)
+
+    return params._replace(
+        centres=pad(params.centres),
+        log_widths=pad(params.log_widths),
+        log_chol=pad(params.log_chol),
+        weights=pad(params.weights),
+        mask=pad(params.mask),
+    )
+
+
+def rbf_widths(params: RBFParams) -> jax.Array:
+    """Effective isotropic width of each centre, for reports.
+
+    ``sigma_eff_i = det(Sigma_i)^(1 / (2d)) = exp(log_width_i) * det(L_i)^(1/d)``,
+    the geometric mean of the kernel's principal standard deviations, in
+    standardised units, with the same clamps the features use. For isotropic
+    kernels this is ``exp(log_width_i)``.
+
+    Args:
+        params: ``RBFParams``.
+
+    Returns:
+        ``[K_max]`` widths; 0 for masked slots.
+    """
+    lw = jnp.clip(params.log_widths, LOG_SCALE_MIN, LOG_SCALE_MAX)
+    diag = jnp.clip(
+        jnp.diagonal(params.log_chol, axis1=-2, axis2=-1), LOG_SCALE_MIN, LOG_SCALE_MAX
+    )
+    widths = jnp.exp(lw + diag.mean(axis=-1))
+    return jnp.where(params.mask > 0, widths, 0.0)
+
+
+def _labels(params: RBFParams) -> RBFParams:
+    """Weights by SGD, centres and log widths by Adam, the rest fixed."""
+    return RBFParams(
+        centres="shape",
+        log_widths="shape",
+        log_chol="frozen",
+        weights="weights",
+        bias="frozen",
+        mask="frozen",
+        standardiser=Standardiser("frozen", "frozen"),
+    )
+
+
+def _mask_grads(grads: RBFParams, hp) -> RBFParams:
+    """Widths move only with ``hp.width_mask``, centres only with ``hp.centre_mask``."""
+    return grads._replace(
+        log_widths=grads.log_widths * hp.width_mask,
+        centres=grads.centres * hp.centre_mask,
+    )
+
+
+def _penalties(params: RBFParams, init: RBFParams, hp):
+    """``l2 ||w||^2`` and ``width_reg ||log sigma - log sigma_0||^2`` (live slots)."""
+    dev = (params.log_widths - init.log_widths) * params.mask
+    return (hp.l2 * jnp.sum(params.weights**2), hp.width_reg * jnp.sum(dev**2))
+
+
+def _project(params: RBFParams, init: RBFParams, hp) -> RBFParams:
+    """Log widths stay within ``log sigma_0 +- hp.log_width_range``."""
+    lo = init.log_widths - hp.log_width_range
+    hi = init.log_widths + hp.log_width_range
+    return params._replace(log_widths=jnp.clip(params.log_widths, lo, hi))
+
+
+def _meta(params: RBFParams) -> dict:
+    k_max, d = jnp.shape(params.centres)
+    return {"state_dim": int(d), "k_max": int(k_max)}
+
+
+def _template(meta: dict) -> RBFParams:
+    k, d, f32 = int(meta["k_max"]), int(meta["state_dim"]), jnp.float32
+    return RBFParams(
+        centres=jnp.zeros((k, d), f32),
+        log_widths=jnp.zeros((k,), f32),
+        log_chol=jnp.zeros((k, d, d), f32),
+        weights=jnp.zeros((k,), f32),
+        bias=jnp.zeros((), f32),
+        mask=jnp.zeros((k,), f32),
+        standardiser=Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32)),
+    )
+
+
+RBF = RewardFamily(
+    name="rbf",
+    params_type=RBFParams,
+    reward=reward,
+    features=features,
+    labels=_labels,
+    mask_grads=_mask_grads,
+    penalties=_penalties,
+    project=_project,
+    report=lambda p: {"widths": rbf_widths(p)},
+    meta=_meta,
+    template=_template,
+)

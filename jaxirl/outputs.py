@@ -1,0 +1,226 @@
+"""What a run or a sweep leaves on disk, and the text the commands print (host side).
+
+A run directory (``python -m jaxirl.train``):
+
+    config.json       the resolved configuration
+    bandit.json       the bandit's history (when K was chosen by it)
+    metrics.jsonl     one JSON line per IRL epoch, the reward parameters included
+    checkpoint.msgpack                    the IRL state after the last finished epoch
+    reward.msgpack, reward.json           the learned reward (``jaxirl.load_reward``)
+    table_row.json    the report's Table I row and every return beside it
+    *.png             gap per epoch, widths, reward progression, expert vs learned
+
+A sweep directory (``python -m jaxirl.sweep``): ``table.md``, ``table.csv``,
+``table_i.json``, ``metrics.npz``, ``config.json``, ``gaps.png``. Every file is written
+to a temporary file and renamed.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization, traverse_util
+
+import envs
+from jaxirl import plots
+from jaxirl.checkpoint import atomic_write_bytes, atomic_write_json
+from jaxirl.reward import reward
+
+METRICS = "metrics.jsonl"
+
+
+# --------------------------------------------------------------- metrics per epoch
+def metrics_row(epoch: int, metrics: dict) -> dict:
+    """One epoch's metrics (host arrays of one configuration) as a JSON-ready row."""
+    out: dict[str, Any] = {"epoch": int(epoch)}
+    for k, v in metrics.items():
+        if k == "reward_params":
+            v = serialization.to_state_dict(v)
+        out[k] = jax.tree.map(lambda x: np.asarray(x).tolist(), v)
+    return out
+
+
+def row_reward_params(row: dict, template):
+    """The reward parameters of a metrics row, restored into ``template``'s pytree."""
+    restored = serialization.from_state_dict(template, row["reward_params"])
+    return jax.tree.map(lambda t, x: jnp.asarray(x, t.dtype), template, restored)
+
+
+def read_metrics(run_dir: str) -> list[dict]:
+    path = os.path.join(run_dir, METRICS)
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def write_metrics(run_dir: str, history: list[dict]) -> None:
+    text = "".join(json.dumps(h) + "\n" for h in history)
+    atomic_write_bytes(os.path.join(run_dir, METRICS), text.encode())
+
+
+# ------------------------------------------------------------------ run figures
+def write_run_figures(
+    run_dir: str, cfg, k: int, history: list[dict], init_widths, baseline_gaps, expert_obs,
+    template,
+) -> None:
+    """The run's figures: gap per epoch, widths, and, where the spec has a grid (and a
+    state reward), the reward progression and expert vs learned on its slice."""
+    spec = envs.get_spec(cfg.env)
+    gaps = {f"RBF ({cfg.width_method}, K={k})": [h["gap"] for h in history]}
+    if baseline_gaps is not None:
+        gaps["polynomial baseline"] = baseline_gaps
+    plots.plot_gap(gaps, os.path.join(run_dir, "gap.png"), spec.name)
+    plots.plot_widths(
+        np.asarray(init_widths)[:k], np.asarray(history[-1]["widths"])[:k],
+        os.path.join(run_dir, "widths.png"), cfg.width_method,
+    )
+    if spec.grid_ranges is None:  # nothing to draw the reward on
+        return
+    obs_slice = spec.obs_slice()[0]
+    grid = obs_slice.shape[:2]
+    flat = jnp.asarray(obs_slice.reshape(-1, obs_slice.shape[-1]))
+    on_flat = jax.jit(lambda p: reward(p, flat))
+    picks = sorted({1, max(1, cfg.epochs // 2), cfg.epochs})
+    on_slice = [
+        np.asarray(on_flat(row_reward_params(history[e - 1], template))).reshape(grid)
+        for e in picks
+    ]
+    plots.plot_reward_progression(
+        spec, on_slice, picks, os.path.join(run_dir, "reward_progression.png")
+    )
+    if spec.state_reward is None:
+        return
+    true_slice = np.asarray(spec.state_reward(flat)).reshape(grid)
+    plots.plot_expert_vs_learned(
+        spec, true_slice, on_slice[-1], expert_obs,
+        os.path.join(run_dir, "expert_vs_learned.png"),
+    )
+
+
+# ---------------------------------------------------------------- run summary
+_POLICY_LABELS = {
+    "expert": "expert",
+    "irl_policy": "IRL policy (warm-started)",
+    "learned_reward_policy": "fresh PPO on learned reward",
+    "constant_control": "control: constant reward",
+    "random_control": "control: random RBF reward",
+    "poly_baseline": "polynomial baseline (fresh PPO)",
+}
+
+
+def _num(x, f="{:.4f}"):
+    return "—" if x is None else f.format(x)
+
+
+def format_summary(row: dict) -> str:
+    """The table a run prints: every policy's true return, the reward's agreement."""
+    def fmt(x):
+        if x is None or x.get("mean") is None:
+            return "—"
+        return f"{x['mean']:.1f} ± {x['std']:.1f}"
+
+    lines = [
+        f"{row['env']}  RBF ({row['width_method']})  K={row['k']} ({row['k_source']})"
+        f"  silhouette={_num(row['silhouette'])}  final gap={_num(row['final_gap'])}",
+        "",
+        f"{'policy (true return, gymnasium)':<36}{'mean ± std':>18}",
+    ]
+    for k, label in _POLICY_LABELS.items():
+        if k in row["returns"]:
+            lines.append(f"{label:<36}{fmt(row['returns'][k]):>18}")
+    lines += [
+        "",
+        f"reward vs true: corr(expert states)={_num(row['corr_expert'], '{:.3f}')}  "
+        f"corr(grid)={_num(row['corr_grid'], '{:.3f}')}  EPIC={_num(row['epic'], '{:.3f}')}",
+    ]
+    if row["corr_grid"] is None and row["epic"] is None:
+        lines.append(
+            f"({row['env']}'s true reward is constant on these states: correlation and "
+            "EPIC are undefined; a fixed-horizon variant makes the reward earn its keep)"
+        )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------- sweep tables
+def _ms(x):
+    x = [v for v in x if v is not None]
+    if not x:
+        return None, None
+    return float(np.mean(x)), float(np.std(x))
+
+
+def table_row(method, k, silhouette, gaps, rets, agree) -> dict:
+    """One row of a sweep's table: mean and std over seeds."""
+    g, gs = _ms(list(np.asarray(gaps, float)))
+    r, rs = _ms(list(np.asarray(rets, float)))
+    out = {"method": method, "k": k, "silhouette": silhouette, "gap_mean": g,
+           "gap_std": gs, "return_mean": r, "return_std": rs}
+    for key in ("corr_expert", "corr_grid", "epic"):
+        out[key] = _ms([a[key] for a in agree])[0]
+    return out
+
+
+def _fmt(x, f="{:.3f}"):
+    return "—" if x is None else f.format(x)
+
+
+def format_markdown(rows, rc, seeds) -> str:
+    head = (
+        f"{rc.spec.name}: {seeds} seeds per configuration, {rc.epochs} IRL epochs; return = "
+        f"fresh PPO on the final reward, true return over {rc.eval_episodes} gymnasium "
+        "episodes (mean ± std over seeds)\n\n"
+        "| features | width method | K | silhouette | final gap | return | corr (expert) "
+        "| corr (grid) | EPIC |\n|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        feat = "polynomial" if r["method"] == "polynomial" else "RBF"
+        lines.append(
+            f"| {feat} | {'—' if feat != 'RBF' else r['method']} | {_fmt(r['k'], '{}')} | "
+            f"{_fmt(r['silhouette'], '{:.4f}')} | {_fmt(r['gap_mean'], '{:.4f}')} ± "
+            f"{_fmt(r['gap_std'], '{:.4f}')} | {_fmt(r['return_mean'], '{:.1f}')} ± "
+            f"{_fmt(r['return_std'], '{:.1f}')} | {_fmt(r['corr_expert'])} | "
+            f"{_fmt(r['corr_grid'])} | {_fmt(r['epic'])} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def _csv(rows) -> str:
+    buf = io.StringIO()
+    keys = ["method", "k", "silhouette", "gap_mean", "gap_std", "return_mean",
+            "return_std", "corr_expert", "corr_grid", "epic"]
+    w = csv.DictWriter(buf, keys, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    return buf.getvalue()
+
+
+def flat_metrics(metrics: dict) -> dict[str, np.ndarray]:
+    """A metrics pytree as flat ``name -> array`` (``reward_params/weights``, ...)."""
+    tree = dict(metrics)
+    if "reward_params" in tree:
+        tree["reward_params"] = serialization.to_state_dict(tree["reward_params"])
+    flat = traverse_util.flatten_dict(tree, sep="/")
+    return {k: np.asarray(v) for k, v in flat.items()}
+
+
+def write_sweep(out: str, rows, table_i, metrics, curves, md: str, config: dict) -> None:
+    """The sweep directory's tables, figure, metrics and config."""
+    plots.plot_gap(curves, os.path.join(out, "gaps.png"),
+                   f"{table_i['env']}: gap per width method")
+    atomic_write_bytes(os.path.join(out, "table.md"), md.encode())
+    atomic_write_bytes(os.path.join(out, "table.csv"), _csv(rows).encode())
+    atomic_write_json(os.path.join(out, "table_i.json"), table_i)
+    buf = io.BytesIO()
+    np.savez(buf, **flat_metrics(metrics))
+    atomic_write_bytes(os.path.join(out, "metrics.npz"), buf.getvalue())
+    atomic_write_json(os.path.join(out, "config.json"), config)

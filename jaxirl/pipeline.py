@@ -1,0 +1,339 @@
+"""The IRL pipeline: from a resolved ``RunConfig`` to trained, evaluated rewards.
+
+Both commands run this, a single run being a sweep of one:
+
+    data = load_data(cfg)                               # demonstrations (host)
+    machine = make_machine(cfg, RBF)                    # the compiled IRL step
+    states = stack([machine.irl.init(key, params, hp) for ...])
+    final, metrics = run_epochs(machine.irl.step, states, data.expert_obs, cfg.epochs)
+    fresh = train_fresh(machine, cfg, final.reward_params, seeds, data.expert_obs)
+    returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
+
+``run_epochs`` is the one host loop over IRL epochs: one call of the jitted step per
+epoch (per chunk of configurations), callbacks between calls (progress bars,
+checkpoints), metrics gathered on the host. Everything here returns values; the run
+directory and the tables are written by ``jaxirl.outputs``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from envs.episodes import evaluate_policy
+from envs.gymnasium_adapter import as_numpy_policy
+from jaxirl import config, demos, experts, ppo
+from jaxirl.evaluation import reward_agreement
+from jaxirl.families import POLY
+from jaxirl.families.base import RewardFamily
+from jaxirl.irl import IRL, frozen, make_irl
+from jaxirl.run_config import RunConfig, eval_seed, run_keys
+from jaxirl.widths import init_poly
+
+
+# ---------------------------------------------------------------------------- data
+class RunData(NamedTuple):
+    """The demonstrations of a run and what the pipeline reads from them."""
+
+    demos: demos.Demonstrations
+    expert_obs: np.ndarray  # [N, d] float32 pre-step expert states
+    transitions: tuple[np.ndarray, np.ndarray, np.ndarray]  # (obs, actions, next_obs)
+
+
+def demos_path(cfg: RunConfig) -> str:
+    """Where the cached expert's demonstrations of ``cfg`` live."""
+    who = "" if cfg.demonstrator == "ppo" else f"-{cfg.demonstrator}"
+    name = (f"{cfg.spec.slug}{who}-seed{cfg.seed}-{cfg.expert_episodes}x"
+            f"{cfg.expert_steps}.npz")
+    return os.path.join(cfg.cache_dir, "experts", name)
+
+
+def load_data(cfg: RunConfig, log: Callable[[str], Any] = print) -> RunData:
+    """The user's demonstrations, or the cached expert's (made on first use)."""
+    if cfg.demos is not None:
+        demo = demos.load_demos(cfg.demos, env_name=cfg.env)
+    else:
+        path = demos_path(cfg)
+        if not os.path.exists(path):
+            log(f"recording {cfg.demonstrator} demonstrations for {cfg.spec.name} (cached at "
+                f"{path}) ...")
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            experts.make_demos(
+                cfg.env, episodes=cfg.expert_episodes, max_steps=cfg.expert_steps,
+                seed=cfg.seed, out=path, demonstrator=cfg.demonstrator,
+            )
+        demo = demos.load_demos(path, env_name=cfg.env)
+    idx = demos.transition_obs_index(demo)
+    transitions = (demo.observations[idx], demo.actions, demo.observations[idx + 1])
+    return RunData(demo, demos.expert_states(demo).astype(np.float32), transitions)
+
+
+# ------------------------------------------------------------------------- machine
+class Machine(NamedTuple):
+    """The IRL step of one (environment, family, shapes) and its static config."""
+
+    irl: IRL
+    static: config.StaticConfig
+
+
+def make_machine(cfg: RunConfig, family: RewardFamily) -> Machine:
+    """The IRL ``Machine`` of ``cfg`` and ``family``.
+
+    Memoised on what shapes the compiled program (environment, family, PPO updates per
+    epoch, rollout size), so runs and sweeps in one process that share them share one
+    step function and so its compilations.
+    """
+    return _machine(
+        cfg.env, family, int(cfg.ppo_updates), int(cfg.rollout_envs),
+        int(cfg.expert_steps),
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _machine(env, family, ppo_updates, rollout_envs, rollout_steps) -> Machine:
+    ppo_cfg = ppo.default_config(env, warm_start=True, num_updates=ppo_updates)
+    static = config.StaticConfig(
+        env_name=env, ppo=ppo_cfg, rollout_envs=rollout_envs, rollout_steps=rollout_steps
+    )
+    return Machine(make_irl(static, family), static)
+
+
+def run_hparams(cfg: RunConfig, learn_widths: bool) -> config.Hparams:
+    """The reward update's ``Hparams`` for ``cfg``."""
+    return config.make_hparams(
+        lr=cfg.lr,
+        lr_decay=cfg.lr_decay,
+        l2=cfg.l2,
+        width_lr=cfg.width_lr,
+        width_reg=cfg.width_reg,
+        learn_widths=learn_widths,
+        learn_centres=cfg.learn_centres and learn_widths,
+    )
+
+
+# --------------------------------------------------------------- stacked pytrees
+@functools.lru_cache(maxsize=None)
+def _programs():
+    """Jitted stack / split / merge of state pytrees: one compiled program each, where
+    eager ``jnp`` calls leaf by leaf would compile (and dispatch) one per leaf shape."""
+
+    def stack_(trees):
+        return jax.tree.map(lambda *x: jnp.stack(x), *trees)
+
+    def split(tree, chunk, n_pad):  # pad with copies of the last row, then cut in chunks
+        def pad(x):
+            return jnp.concatenate([x, jnp.repeat(x[-1:], n_pad - x.shape[0], 0)])
+
+        tree = jax.tree.map(pad, tree)
+        return tuple(jax.tree.map(lambda x: x[i : i + chunk], tree)
+                     for i in range(0, n_pad, chunk))
+
+    def merge(chunks, n):
+        return jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks)
+
+    return (jax.jit(stack_), jax.jit(split, static_argnums=(1, 2)),
+            jax.jit(merge, static_argnums=1))
+
+
+def stack(trees: Sequence[Any]) -> Any:
+    """A list of pytrees stacked along a new leading axis (one compiled program)."""
+    return _programs()[0](list(trees))
+
+
+def index(tree: Any, i: int) -> Any:
+    """Row ``i`` of a stacked pytree."""
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+def _sharding():
+    """``(NamedSharding over the configuration axis, replicated)``, or Nones on one
+    device."""
+    devices = jax.devices()
+    if len(devices) < 2:
+        return None, None
+    mesh = Mesh(np.array(devices), ("config",))
+    return NamedSharding(mesh, PartitionSpec("config")), NamedSharding(mesh, PartitionSpec())
+
+
+@functools.lru_cache(maxsize=16)
+def chunk_step(step, chunk: int):
+    """The jitted step of a chunk of ``chunk`` stacked states, built once per step and size.
+
+    ``jax.jit(jax.vmap(step, (0, None)))``; a chunk of one runs the unbatched step inside
+    (the states' leading axis squeezed off and put back in the same program), which is
+    what a single run compiles: on XLA:CPU the vmapped program takes 20-40% longer to
+    compile, even over a batch of one.
+    """
+    if chunk > 1:
+        return jax.jit(jax.vmap(step, (0, None)))
+
+    def one_config_step(states, expert_obs):
+        state, metrics = step(index(states, 0), expert_obs)
+        return jax.tree.map(lambda x: x[None], (state, metrics))
+
+    return jax.jit(one_config_step)
+
+
+# ------------------------------------------------------------------ the epoch loop
+EpochCallback = Callable[[int, dict, Callable[[], Any]], None]
+
+
+def run_epochs(
+    step,
+    states,
+    expert_obs,
+    epochs: int,
+    chunk_size: int | None = None,
+    callbacks: Sequence[EpochCallback] = (),
+):
+    """Trains stacked states ``epochs`` times, chunk by chunk, through one compiled step.
+
+    Args:
+      step: the pure, unbatched ``irl_step(state, expert_obs) -> (state, metrics)``.
+      states: ``IRLState`` stacked over configurations (leading axis N).
+      expert_obs: ``[n, d]`` expert states (shared by all configurations).
+      epochs: epochs to run from the states' current epoch.
+      chunk_size: configurations per call (None: all at once). Rounded up to a multiple
+        of the device count; the last chunk is padded with copies of the last
+        configuration, so every call has the same shape and the step compiles once.
+        With several devices the configuration axis is sharded over them.
+      callbacks: ``cb(epoch, metrics, get_states)`` after each epoch: ``epoch`` the
+        number of epochs this call has run, ``metrics`` that epoch's host arrays
+        ``[N, ...]``, ``get_states()`` the stacked states now (merged on demand).
+
+    Returns:
+      ``(final states, metrics)``: metrics a pytree of ``[epochs, N, ...]`` arrays.
+    """
+    _, split, merge = _programs()
+    n = int(jax.tree.leaves(states)[0].shape[0])
+    n_dev = len(jax.devices())
+    chunk = -(-min(chunk_size or n, n) // n_dev) * n_dev  # a multiple of the devices
+    n_pad = -(-n // chunk) * chunk
+    shard, replicated = _sharding()
+    expert = jnp.asarray(expert_obs)
+    if replicated is not None:
+        expert = jax.device_put(expert, replicated)
+    chunks = [states] if n_pad == n == chunk else list(split(states, chunk, n_pad))
+    if shard is not None:
+        chunks = [jax.device_put(c, shard) for c in chunks]
+    fn = chunk_step(step, chunk)
+
+    def current():
+        return chunks[0] if len(chunks) == 1 and n_pad == n else merge(tuple(chunks), n)
+
+    history = []
+    for epoch in range(1, epochs + 1):
+        ms = []
+        for j, c in enumerate(chunks):
+            chunks[j], m = fn(c, expert)
+            ms.append(m)
+        history.append(jax.tree.map(lambda *x: np.concatenate(x)[:n], *jax.device_get(ms)))
+        for cb in callbacks:
+            cb(epoch, history[-1], current)
+    metrics = jax.tree.map(lambda *x: np.stack(x), *history) if history else {}
+    return current(), metrics
+
+
+# ------------------------------------------------------- fresh policies, controls
+def train_fresh(
+    machine: Machine,
+    cfg: RunConfig,
+    rewards,
+    seeds: Sequence[int],
+    expert_obs,
+    chunk_size: int | None = None,
+    keys: Sequence[Any] | None = None,
+    callbacks: Sequence[EpochCallback] = (),
+):
+    """Fresh policies trained ``cfg.epochs`` on fixed rewards (stacked, on the host).
+
+    The IRL step itself with ``frozen`` hyperparameters, so it shares the IRL run's
+    compilation. Configuration ``i`` starts from ``run_keys(seeds[i]).fresh`` unless
+    ``keys`` are given: a sweep's fresh policy equals a single run's with that seed.
+
+    Returns:
+      The final stacked ``IRLState`` (its ``ppo_state`` holds the policies).
+    """
+    hp = frozen(run_hparams(cfg, False))
+    keys = keys or [run_keys(s).fresh for s in seeds]
+    states = stack([machine.irl.init(k, index(rewards, i), hp) for i, k in enumerate(keys)])
+    final, _ = run_epochs(
+        machine.irl.step, states, expert_obs, cfg.epochs, chunk_size, callbacks
+    )
+    return jax.block_until_ready(final)
+
+
+def control_rewards(learned, key):
+    """``(constant, random)`` control rewards shaped like a linear family's ``learned``
+    reward (fields ``weights``, ``bias``, optionally ``mask``): weights 0 and bias 1;
+    random normal weights scaled to the learned weights' norm."""
+    const = learned._replace(
+        weights=jnp.zeros_like(learned.weights), bias=jnp.ones_like(learned.bias)
+    )
+    scale = float(jnp.linalg.norm(learned.weights)) or 1.0
+    w = jax.random.normal(key, learned.weights.shape) * getattr(learned, "mask", 1.0)
+    rand = learned._replace(weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
+    return const, rand
+
+
+# -------------------------------------------------------------------- evaluation
+def evaluate_policies(machine: Machine, ppo_states, episodes: int, role: str) -> np.ndarray:
+    """Returns ``[N, episodes]`` of stacked greedy policies in the gymnasium original.
+
+    One compiled policy for all; episodes seeded by ``eval_seed(role)``, so a
+    configuration's return compares with a single run's.
+    """
+    static = machine.static
+    fn = jax.jit(ppo.make_policy(static.env_name, static.ppo, True))
+    # Sliced on the host (no per-leaf compiles), then put on the device once per policy,
+    # not with every call of the episode loop.
+    params, obs_norm = jax.device_get((ppo_states.params, ppo_states.obs_norm))
+    n = int(jax.tree.leaves(params)[0].shape[0])
+    return np.stack([
+        evaluate_policy(
+            static.env_name,
+            as_numpy_policy(fn, ppo.PolicyParams(index(params, i), index(obs_norm, i))),
+            episodes, seed=eval_seed(role),
+        )
+        for i in range(n)
+    ])
+
+
+def agreements(cfg: RunConfig, rewards, data: RunData) -> list[dict]:
+    """``reward_agreement`` (correlations, EPIC) of each stacked reward."""
+    n = int(jax.tree.leaves(rewards)[0].shape[0])
+    return [
+        reward_agreement(cfg.env, index(rewards, i), data.expert_obs, data.transitions,
+                         seed=cfg.seed)
+        for i in range(n)
+    ]
+
+
+# ---------------------------------------------------------------------- baseline
+class BaselineResult(NamedTuple):
+    """The polynomial baseline over seeds."""
+
+    metrics: dict  # [epochs, seeds, ...]
+    rewards: Any  # final PolyParams, stacked over seeds
+    returns: np.ndarray  # [seeds, episodes] fresh policies' returns
+    agreement: list[dict]  # per seed
+
+
+def run_baseline(cfg: RunConfig, data: RunData, seeds: Sequence[int]) -> BaselineResult:
+    """The same loop with polynomial features, then a fresh policy on each reward."""
+    machine = make_machine(cfg, POLY)
+    poly = init_poly(data.expert_obs)
+    hp = run_hparams(cfg, False)
+    states = stack([machine.irl.init(run_keys(s).irl, poly, hp) for s in seeds])
+    final, metrics = run_epochs(machine.irl.step, states, data.expert_obs, cfg.epochs)
+    rewards = jax.device_get(final.reward_params)
+    fresh = train_fresh(machine, cfg, rewards, seeds, data.expert_obs)
+    returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
+    return BaselineResult(metrics, rewards, returns, agreements(cfg, rewards, data))

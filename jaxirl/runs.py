@@ -1,0 +1,275 @@
+"""A single run and a sweep, each from its config to its directory.
+
+``run(cfg)`` is what ``python -m jaxirl.train`` does, ``sweep(cfg)`` what
+``python -m jaxirl.sweep`` does; both are the pipeline's functions in order
+(``jaxirl.pipeline``), a single run being a sweep of one configuration through the same
+epoch loop, with a checkpoint after every epoch so it can be resumed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import jax
+from tqdm.auto import tqdm
+
+from jaxirl import bandit, checkpoint, outputs, pipeline, widths
+from jaxirl.errors import UserError
+from jaxirl.evaluation import summarise_returns
+from jaxirl.families import RBF
+from jaxirl.pipeline import index, stack
+from jaxirl.run_config import RunConfig, run_keys, validate
+
+
+# ---------------------------------------------------------------------- one run
+def _prepare_dir(cfg: RunConfig, resume: bool) -> None:
+    if not resume:
+        if os.path.exists(cfg.out) and os.listdir(cfg.out):
+            raise UserError(
+                f"run directory {cfg.out} exists and is not empty; resume it with "
+                f"--resume {cfg.out} or choose another --out"
+            )
+        os.makedirs(cfg.out, exist_ok=True)
+        checkpoint.atomic_write_json(os.path.join(cfg.out, "config.json"), cfg.to_dict())
+
+
+def _choose_k(cfg: RunConfig, expert_obs, timings) -> tuple[int, str, float | None]:
+    """``(K, "given" | "bandit", silhouette)``; the bandit's history to bandit.json."""
+    if cfg.k is not None:
+        return int(cfg.k), "given", None
+    t0 = time.perf_counter()
+    res = bandit.select_k(expert_obs, cfg.k_candidates, cfg.bandit_trials, cfg.seed)
+    timings["bandit_s"] = time.perf_counter() - t0
+    checkpoint.atomic_write_json(os.path.join(cfg.out, "bandit.json"), res.to_dict())
+    return int(res.best_k), "bandit", float(res.best_mean)
+
+
+def _progress(total, initial, desc, enabled):
+    bar = tqdm(total=total, initial=initial, desc=desc, unit="epoch",
+               disable=not enabled, dynamic_ncols=True)
+
+    def update(epoch, metrics, get_states):
+        bar.set_postfix(gap=f"{float(metrics['gap'][0]):.4f}",
+                        ret=f"{float(metrics['rollout_return'][0]):.1f}")
+        bar.update(1)
+
+    return bar, update
+
+
+def _train_irl(cfg, machine, state, expert_obs, progress, log):
+    """The IRL epochs of one run, resumed from its checkpoint if there is one."""
+    ckpt = os.path.join(cfg.out, "checkpoint.msgpack")
+    history: list[dict] = []
+    if os.path.exists(ckpt):
+        state = checkpoint.load(ckpt, state)
+        history = outputs.read_metrics(cfg.out)[: int(state.epoch)]
+        log(f"resuming {cfg.out} at epoch {int(state.epoch)}/{cfg.epochs}")
+    start = int(state.epoch)
+
+    def record(epoch, metrics, get_states):  # metrics row and checkpoint, every epoch
+        history.append(outputs.metrics_row(start + epoch, index(metrics, 0)))
+        outputs.write_metrics(cfg.out, history)
+        checkpoint.save(ckpt, index(get_states(), 0))
+
+    bar, update = _progress(cfg.epochs, start, "IRL", progress)
+    final, _ = pipeline.run_epochs(
+        machine.irl.step, stack([state]), expert_obs, cfg.epochs - start,
+        callbacks=[record, update],
+    )
+    bar.close()
+    return final, history
+
+
+def _evaluate(cfg, machine, final, data) -> dict[str, Any]:
+    """Every policy's true return: IRL policy, fresh policy, controls."""
+    meta = data.demos.metadata
+    ev = lambda st, role: summarise_returns(  # noqa: E731
+        pipeline.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)
+    )
+    rewards = jax.device_get(final.reward_params)
+    fresh = pipeline.train_fresh(machine, cfg, rewards, [cfg.seed], data.expert_obs)
+    ret = {
+        "expert": {"mean": meta.get("expert_mean_return"),
+                   "std": meta.get("expert_std_return")},
+        "irl_policy": ev(final, "irl_policy"),
+        "learned_reward_policy": ev(fresh, "fresh"),
+    }
+    if cfg.controls:
+        keys = run_keys(cfg.seed)
+        const, rand = pipeline.control_rewards(index(rewards, 0), keys.random_weights)
+        for name, params in (("constant_control", const), ("random_control", rand)):
+            st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
+                                      data.expert_obs, keys=[keys.control])
+            ret[name] = ev(st, "control")
+    return ret
+
+
+def _baseline(cfg, data) -> dict | None:
+    res = pipeline.run_baseline(cfg, data, [cfg.seed])
+    gaps = res.metrics["gap"][:, 0].tolist()
+    return {
+        "final_gap": gaps[-1],
+        "gaps": gaps,
+        "learned_reward_policy": summarise_returns(res.returns[0]),
+        **res.agreement[0],
+    }
+
+
+def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
+        log: Callable[[str], Any] = print) -> dict:
+    """Runs (or resumes) one IRL run in ``cfg.out``; returns its table row.
+
+    Nothing is created on a bad input (``UserError`` and the data errors are raised
+    before the run directory exists).
+    """
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    data = pipeline.load_data(cfg, log)
+    validate(cfg, data.expert_obs)
+    timings["demos_s"] = time.perf_counter() - t0
+    _prepare_dir(cfg, resume)
+    k, k_source, silhouette = _choose_k(cfg, data.expert_obs, timings)
+    init = widths.init_rbf_info(data.expert_obs, k, cfg.width_method, cfg.seed,
+                                coverage=cfg.coverage)
+    machine = pipeline.make_machine(cfg, RBF)
+    hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
+    state = machine.irl.init(run_keys(cfg.seed).irl, init.params, hp)
+    t1 = time.perf_counter()
+    final, history = _train_irl(cfg, machine, state, data.expert_obs, progress, log)
+    timings["irl_s"] = time.perf_counter() - t1
+    learned = index(jax.device_get(final.reward_params), 0)
+    checkpoint.save_reward(cfg.out, learned, {"env": cfg.spec.name,
+                                              "width_method": cfg.width_method})
+    t1 = time.perf_counter()
+    returns = _evaluate(cfg, machine, final, data)
+    timings["eval_s"] = time.perf_counter() - t1
+    agreement = pipeline.agreements(cfg, stack([learned]), data)[0]
+    baseline = None
+    if cfg.baseline:
+        t1 = time.perf_counter()
+        baseline = _baseline(cfg, data)
+        returns["poly_baseline"] = baseline["learned_reward_policy"]
+        timings["baseline_s"] = time.perf_counter() - t1
+    timings["total_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    outputs.write_run_figures(
+        cfg.out, cfg, k, history, init.widths, baseline and baseline["gaps"],
+        data.expert_obs, learned,
+    )
+    timings["plots_s"] = time.perf_counter() - t1
+    row = {
+        "env": cfg.spec.name, "features": "rbf", "width_method": cfg.width_method, "k": k,
+        "k_source": k_source, "silhouette": silhouette,
+        "final_gap": float(history[-1]["gap"]), "returns": returns, **agreement,
+        "poly_baseline": baseline,
+        "timings_s": {name: round(v, 2) for name, v in timings.items()},
+    }
+    checkpoint.atomic_write_json(os.path.join(cfg.out, "table_row.json"), row)
+    return row
+
+
+# ------------------------------------------------------------------------ a sweep
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """A sweep: the run settings shared by all configurations, and what varies."""
+
+    run: RunConfig
+    ks: tuple[int, ...]
+    width_methods: tuple[str, ...]
+    seeds: int = 3
+    chunk_size: int | None = None
+    out: str = "sweeps/sweep"
+
+
+def configurations(cfg: SweepConfig) -> list[tuple[str, int, int]]:
+    """``(width_method, K, seed)`` of every configuration, in table order."""
+    return [(m, k, s) for m in cfg.width_methods for k in cfg.ks for s in range(cfg.seeds)]
+
+
+def _init_states(cfg: SweepConfig, machine, expert_obs):
+    rc, k_max = cfg.run, max(cfg.ks)
+    return stack([
+        machine.irl.init(
+            run_keys(seed).irl,
+            widths.init_rbf(expert_obs, k, method, seed, k_max=k_max,
+                            coverage=rc.coverage),
+            pipeline.run_hparams(rc, method == "learned"),
+        )
+        for method, k, seed in configurations(cfg)
+    ])
+
+
+def _rows(cfg, confs, sil, metrics, returns, agree):
+    rows = []
+    for method in cfg.width_methods:
+        for k in cfg.ks:
+            idx = [i for i, c in enumerate(confs) if c[0] == method and c[1] == k]
+            rows.append(outputs.table_row(
+                method, k, sil.get(k), metrics["gap"][-1, idx], returns[idx].mean(1),
+                [agree[i] for i in idx],
+            ))
+    return rows
+
+
+def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
+    """Runs a sweep and writes its directory; returns the rows and Table I summary."""
+    t0 = time.perf_counter()
+    rc = cfg.run
+    data = pipeline.load_data(rc, log)
+    validate(rc, data.expert_obs, ks=cfg.ks, methods=cfg.width_methods)
+    if cfg.seeds < 1:
+        raise UserError("--seeds must be >= 1")
+    os.makedirs(cfg.out, exist_ok=True)
+    bres = bandit.select_k(data.expert_obs, cfg.ks, rc.bandit_trials, rc.seed)
+    sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
+    machine = pipeline.make_machine(rc, RBF)
+    confs = configurations(cfg)
+    bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
+    tick = lambda *_: bar.update(1)  # noqa: E731
+    final, metrics = pipeline.run_epochs(
+        machine.irl.step, _init_states(cfg, machine, data.expert_obs), data.expert_obs,
+        rc.epochs, cfg.chunk_size, [tick],
+    )
+    t_irl = time.perf_counter() - t0
+    rewards = jax.device_get(final.reward_params)
+    fresh = pipeline.train_fresh(machine, rc, rewards, [s for *_, s in confs],
+                                 data.expert_obs, cfg.chunk_size, callbacks=[tick])
+    bar.close()
+    returns = pipeline.evaluate_policies(machine, fresh.ppo_state, rc.eval_episodes,
+                                         "fresh")
+    rows = _rows(cfg, confs, sil, metrics, returns, pipeline.agreements(rc, rewards, data))
+    best_k = int(bres.best_k)
+    ref_method = "learned" if "learned" in cfg.width_methods else cfg.width_methods[0]
+    curves = {
+        f"{m} (K={best_k})": metrics["gap"][:, [i for i, c in enumerate(confs)
+                                                if c[0] == m and c[1] == best_k]].mean(1)
+        for m in cfg.width_methods
+    }
+    if rc.baseline:
+        base = pipeline.run_baseline(rc, data, range(cfg.seeds))
+        rows.append(outputs.table_row("polynomial", None, None, base.metrics["gap"][-1],
+                                      base.returns.mean(1), base.agreement))
+        rows[-1]["gap_curve"] = curves["polynomial"] = base.metrics["gap"].mean(1).tolist()
+    ref_row = next(r for r in rows if r["method"] == ref_method and r["k"] == best_k)
+    table_i = {
+        "env": rc.spec.name, "best_k": best_k, "silhouette": float(bres.best_mean),
+        "final_gap": ref_row["gap_mean"], "method": ref_method,
+        "expert_return": data.demos.metadata.get("expert_mean_return"),
+        "bandit": bres.to_dict(), "configurations": len(confs),
+        "devices": len(jax.devices()), "wall_s": round(time.perf_counter() - t0, 1),
+        "irl_wall_s": round(t_irl, 1),
+    }
+    md = outputs.format_markdown(rows, rc, cfg.seeds)
+    outputs.write_sweep(cfg.out, rows, table_i, metrics, curves, md, {
+        "run": rc.to_dict(), "ks": list(cfg.ks), "width_methods": list(cfg.width_methods),
+        "seeds": cfg.seeds, "chunk_size": cfg.chunk_size,
+        "configurations": [list(c) for c in confs],
+    })
+    return {"rows": rows, "table_i": table_i, "metrics": metrics, "markdown": md}
+
+
+__all__ = ["SweepConfig", "configurations", "run", "sweep"]
