@@ -9,7 +9,8 @@ parameters and ``Hparams``. The states are stacked and trained by ``jax.vmap`` o
 same ``irl_step`` a single run uses (``jaxirl.pipeline.run_epochs``), sharded over the
 devices when there are several, in equal chunks of ``--chunk-size`` to bound memory.
 The polynomial baseline runs alongside (vmapped over seeds). Then a fresh policy is
-trained on each final reward (the same compiled step, frozen) and evaluated in gymnasium.
+trained on each final reward (the same compiled step, frozen) and evaluated in the
+original environment.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import os
 import sys
 
 from jaxirl import widths
-from jaxirl.errors import UserError
+from jaxirl.errors import DefaultsHelpFormatter, UserError
 from jaxirl.run_config import RunConfig
 from jaxirl.runs import SweepConfig, sweep
 
@@ -28,26 +29,32 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m jaxirl.sweep",
         description="Sweep K x width methods x seeds in one vmapped, compiled IRL step.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     a = p.add_argument
     a("--env", default="Pendulum-v1", help="a registered environment")
-    a("--k", default=None, help="K values, comma-separated (default: the env's candidates)")
+    a("--k", default=None,
+      help="K values, comma-separated (default: the environment's candidates)")
     a("--width-methods", default="all", help="comma-separated, or 'all'")
-    a("--seeds", type=int, default=3)
-    a("--epochs", type=int, help="IRL epochs (env default)")
-    a("--ppo-updates", type=int, help="PPO updates per IRL epoch (env default)")
+    a("--seeds", type=int, default=3, help="seeds per configuration")
+    a("--epochs", type=int, help="IRL epochs (default: the environment's)")
+    a("--ppo-updates", type=int,
+      help="PPO updates per IRL epoch (default: the environment's)")
     a("--lr", type=float, default=1.0, help="step size of the reward weights")
     a("--coverage", type=float, default=0.5,
       help="width floor as a fraction of the nearest-centre distance (0: raw methods)")
-    a("--eval-episodes", type=int, default=100)
-    a("--chunk-size", type=int, help="configurations per vmapped call (bounds memory)")
-    a("--no-baseline", dest="baseline", action="store_false")
+    a("--eval-episodes", type=int, default=100,
+      help="episodes per evaluation of a fresh policy")
+    a("--chunk-size", type=int,
+      help="configurations per vmapped call, to bound memory (default: all at once)")
+    a("--no-baseline", dest="baseline", action="store_false",
+      help="skip the polynomial-feature baseline (run by default)")
     a("--demos", help="demonstrations file (default: the cached expert's)")
     a("--seed", type=int, default=0, help="seed of the demonstrations and the bandit")
-    a("--out", help="sweep directory (default sweeps/<env>)")
-    a("--cache-dir")
-    a("--quiet", action="store_true")
+    a("--out", help="sweep directory (default: sweeps/<env>)")
+    a("--cache-dir", help="expert/demonstration cache (default $JAXIRL_CACHE or "
+      "~/.cache/jaxirl)")
+    a("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -65,7 +72,9 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
     try:
         ks = tuple(int(k) for k in args.k.split(",")) if args.k else rc.k_candidates
     except ValueError:
-        raise UserError(f"--k must be comma-separated integers, got {args.k!r}") from None
+        raise UserError(
+            f"--k must be comma-separated integers, got {args.k!r}"
+        ) from None
     methods = (widths.WIDTH_METHODS if args.width_methods == "all"
                else tuple(m.strip() for m in args.width_methods.split(",")))
     out = args.out or os.path.join("sweeps", rc.spec.slug)

@@ -17,7 +17,7 @@ import sys
 
 import envs
 from jaxirl import outputs, runs
-from jaxirl.errors import UserError
+from jaxirl.errors import DefaultsHelpFormatter, UserError
 from jaxirl.run_config import DEFAULT_ENV, RunConfig
 
 
@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
             "arguments: CartPole-v1 end to end (an expert is trained and cached on "
             "first use)."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     a = p.add_argument
     a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}")
@@ -69,9 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--seed", type=int, default=0, help="seed of everything (same seed, same numbers)")
     a("--eval-episodes", type=int, default=100, help="gymnasium episodes per evaluation")
     a("--no-controls", dest="controls", action="store_false",
-      help="skip the constant- and random-reward controls")
+      help="skip the constant- and random-reward controls (run by default)")
     a("--no-baseline", dest="baseline", action="store_false",
-      help="skip the polynomial-feature baseline")
+      help="skip the polynomial-feature baseline (run by default)")
     a("--out", help="run directory (default runs/<env>-<width-method>-s<seed>)")
     a("--cache-dir", help="expert/demonstration cache (default $JAXIRL_CACHE or "
       "~/.cache/jaxirl)")

@@ -138,3 +138,18 @@ def test_default_cartpole_command_end_to_end(tmp_path):
     assert row["returns"]["learned_reward_policy"]["mean"] > 0
     assert row["k"] in (2, 3) and row["k_source"] == "bandit"
     assert "fresh PPO on learned reward" in proc.stdout
+
+
+@pytest.mark.parametrize("module", ["train", "sweep"])
+def test_help_says_what_each_default_does(module, capsys):
+    # No "(default: None)" after an option whose default comes from the environment,
+    # no "(default: True)" after a --no-... flag that turns something off.
+    import importlib
+
+    cli = importlib.import_module(f"jaxirl.{module}")
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for bad in ("(default: None)", "(default: True)", "(default: False)"):
+        assert bad not in text, bad
+    assert "(run by default)" in text and "(default: 1.0)" in text  # --lr
