@@ -4,7 +4,8 @@
 
 Each (environment, seed) is one default run of the CLI (its own directory under
 ``--out``); the table gives the mean ± std over seeds of each policy's mean true return
-(100 gymnasium episodes each), the reward agreement and the wall time, Markdown on
+(100 gymnasium episodes each), normalised returns, the reward agreement and the wall
+time, Markdown on
 stdout and in ``<out>/results.md``.
 """
 
@@ -29,6 +30,12 @@ POLICIES = [
     ("constant_control", "constant control"),
     ("random_control", "random control"),
     ("poly_baseline", "polynomial baseline"),
+    ("random_policy", "random actions"),
+]
+# Normalised returns, (score - random) / (expert - random), of these policies.
+NORMALISED = [
+    ("learned_reward_policy", "fresh PPO, normalised (min)"),
+    ("poly_baseline", "polynomial, normalised"),
 ]
 
 
@@ -41,12 +48,18 @@ def _ms(xs, f="{:.1f}"):
 
 def table(rows_by_env: dict[str, list[dict]]) -> str:
     head = ["env", "seeds", "K (bandit)"] + [p for _, p in POLICIES] + [
-        "corr (expert)", "corr (grid)", "EPIC", "wall s"]
+        p for _, p in NORMALISED] + ["corr (expert)", "corr (grid)", "EPIC", "wall s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for env, rows in rows_by_env.items():
         cells = [env, str(len(rows)), ",".join(str(r["k"]) for r in rows)]
         for key, _ in POLICIES:
             cells.append(_ms([r["returns"].get(key, {}).get("mean") for r in rows]))
+        for i, (key, _) in enumerate(NORMALISED):
+            xs = [r.get("normalised", {}).get(key) for r in rows]
+            cell = _ms(xs, "{:.3f}")
+            if i == 0 and None not in xs:  # every seed counts: show the worst
+                cell += f" ({min(xs):.3f})"
+            cells.append(cell)
         for key in ("corr_expert", "corr_grid", "epic"):
             cells.append(_ms([r[key] for r in rows], "{:.3f}"))
         cells.append(_ms([r["timings_s"]["total_s"] for r in rows], "{:.0f}"))

@@ -35,6 +35,7 @@ from jaxirl.checks import (
     is_int,
     n_distinct_rows,
 )
+from jaxirl.errors import UserError
 from jaxirl.features import Standardiser, fit_standardiser
 
 __all__ = ["BanditResult", "ScoreFn", "select_k", "silhouette_score_fn"]
@@ -107,14 +108,14 @@ def _check_bandit_args(
     for k in arms:
         check_k(k, n_distinct)
     if not is_int(trials):
-        raise ValueError(f"trials must be an integer; got {trials!r}")
+        raise UserError(f"trials must be an integer; got {trials!r}")
     if trials < len(arms):
-        raise ValueError(
+        raise UserError(
             f"trials={trials} < {len(arms)} candidates: each arm is pulled once "
             "first, so trials must be >= len(candidates)"
         )
     if int(subsample) <= max(arms):
-        raise ValueError(
+        raise UserError(
             f"subsample must exceed the largest candidate K={max(arms)}; got "
             f"{subsample}"
         )

@@ -17,11 +17,12 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
+from jaxirl.errors import UserError
 from jaxirl.families import family_of, get_family
 from jaxirl.reward import reward
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError):
     """A checkpoint or saved reward that cannot be read back into the expected shape."""
 
 

@@ -13,6 +13,8 @@ from numbers import Integral
 
 import numpy as np
 
+from jaxirl.errors import UserError
+
 __all__ = [
     "check_candidates",
     "check_k",
@@ -50,21 +52,21 @@ def check_states(
     try:
         arr = np.asarray(states, dtype=np.float64)
     except (TypeError, ValueError) as err:
-        raise ValueError(
+        raise UserError(
             f"{name} must be a numeric array of shape [N, d]; could not convert "
             f"it to float: {err}"
         ) from err
     if arr.ndim != 2:
         hint = " (a single state? use states[None, :])" if arr.ndim == 1 else ""
-        raise ValueError(
+        raise UserError(
             f"{name} must be a 2-D array of shape [N, d]; got {arr.ndim}-D array "
             f"of shape {arr.shape}{hint}"
         )
     n, d = arr.shape
     if d == 0:
-        raise ValueError(f"{name} has zero columns (shape {arr.shape}); need d >= 1")
+        raise UserError(f"{name} has zero columns (shape {arr.shape}); need d >= 1")
     if n < min_rows:
-        raise ValueError(
+        raise UserError(
             f"{name} has {n} rows (shape {arr.shape}); need at least {min_rows}"
         )
     bad = ~np.isfinite(arr).all(axis=1)
@@ -76,12 +78,12 @@ def check_states(
             kinds.append("NaN")
         if np.isinf(arr).any():
             kinds.append("inf")
-        raise ValueError(
+        raise UserError(
             f"{name} contains {' and '.join(kinds)}: {n_bad} of {n} rows are not "
             f"finite, first bad row index {first}: {arr[first].tolist()}"
         )
     if dim is not None and d != dim:
-        raise ValueError(
+        raise UserError(
             f"{name} has state dimension {d} (shape {arr.shape}) but {dim} was expected"
         )
     return arr
@@ -114,16 +116,16 @@ def check_k(k: object, n_distinct: int) -> int:
             message gives the valid range.
     """
     if not is_int(k):
-        raise ValueError(f"K must be an integer; got {k!r} ({type(k).__name__})")
+        raise UserError(f"K must be an integer; got {k!r} ({type(k).__name__})")
     k = int(k)
     hi = int(n_distinct) - 1
     if hi < 2:
-        raise ValueError(
+        raise UserError(
             f"K={k} impossible: need at least 3 distinct states to choose K in "
             f"[2, n_distinct - 1]; got {n_distinct} distinct states"
         )
     if not 2 <= k <= hi:
-        raise ValueError(
+        raise UserError(
             f"K must be in [2, {hi}] (2 <= K <= number of distinct states - 1 = "
             f"{n_distinct} - 1); got K={k}"
         )
@@ -149,21 +151,21 @@ def check_candidates(candidates: Iterable[object]) -> tuple[int, ...]:
     )
     if isinstance(candidates, np.ndarray):
         if candidates.ndim != 1:
-            raise ValueError(msg)
+            raise UserError(msg)
         cands = candidates.tolist()
     else:
         try:
             cands = list(candidates)
         except TypeError as err:
-            raise ValueError(msg) from err
+            raise UserError(msg) from err
     if not cands:
-        raise ValueError("candidates must be non-empty: give at least one K >= 2")
+        raise UserError("candidates must be non-empty: give at least one K >= 2")
     bad = [c for c in cands if not is_int(c) or int(c) < 2]
     if bad:
-        raise ValueError(
+        raise UserError(
             f"candidates must be integers >= 2; bad entries {bad!r} in {cands!r}"
         )
     out = tuple(int(c) for c in cands)
     if len(set(out)) != len(out):
-        raise ValueError(f"candidates must not repeat; got {list(out)!r}")
+        raise UserError(f"candidates must not repeat; got {list(out)!r}")
     return out

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from envs.registry import get_spec
+from jaxirl.errors import UserError
 from jaxirl.types import Demonstrations
 
 __all__ = [
@@ -43,7 +44,7 @@ REQUIRED_METADATA = ("environment", "format_version")
 _KIND_NAMES = {"f": "floating", "i": "integer", "u": "integer", "b": "bool"}
 
 
-class DemosError(ValueError):
+class DemosError(UserError):
     """A demonstrations file or structure is missing, unreadable or inconsistent."""
 
 

@@ -4,8 +4,15 @@ one ``error:`` line) and the ``--help`` formatter."""
 import argparse
 
 
-class UserError(Exception):
-    """A bad input from the user: reported as one line, exit status 2."""
+class UserError(ValueError):
+    """A bad input from the user: reported as one line, exit status 2.
+
+    The one base of every input error the toolkit raises (bad demonstrations
+    ``DemosError``, unreadable checkpoints ``CheckpointError``, K, width methods, CLI
+    values); the commands catch only it (and ``OSError``), so any other exception, a
+    bug's ``ValueError`` included, keeps its traceback. A ``ValueError`` subclass, so
+    ``except ValueError`` in callers still works.
+    """
 
 
 class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):

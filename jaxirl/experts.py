@@ -29,6 +29,7 @@ import envs
 from envs import episodes as episodes_lib
 from jaxirl import demos as demos_lib
 from jaxirl import ppo
+from jaxirl.errors import UserError
 
 EVAL_EPISODES = 100
 DEMONSTRATORS = ("ppo", "scripted")
@@ -43,7 +44,7 @@ def expert_config(env_name: str, steps: int | None = None) -> ppo.PPOConfig:
     cfg = ppo.default_config(env_name)
     if steps is not None:
         if steps < cfg.batch_size:
-            raise ValueError(
+            raise UserError(
                 f"--steps must be at least one PPO batch ({cfg.batch_size} steps for "
                 f"{env_name}), got {steps}"
             )
@@ -62,9 +63,9 @@ def demo_size(env_name: str, episodes: int | None, max_steps: int | None):
     episodes = spec.irl.demo_episodes if episodes is None else int(episodes)
     max_steps = spec.irl.demo_steps if max_steps is None else int(max_steps)
     if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+        raise UserError(f"--episodes must be >= 1, got {episodes}")
     if not 1 <= max_steps <= spec.time_limit:
-        raise ValueError(
+        raise UserError(
             f"--max-steps must be in [1, {spec.time_limit}] for {env_name}, got "
             f"{max_steps}"
         )
@@ -111,7 +112,7 @@ def scripted_demonstrator(env_name: str, seed: int = 0,
     """
     policy = envs.get_spec(env_name).scripted_policy
     if policy is None:
-        raise ValueError(
+        raise UserError(
             f"{env_name} has no scripted demonstrator; use --demonstrator ppo"
         )
     returns = episodes_lib.evaluate_policy(
@@ -157,7 +158,7 @@ def make_demos(
       the PPO config (PPO experts).
     """
     if demonstrator not in DEMONSTRATORS:
-        raise ValueError(
+        raise UserError(
             f"unknown demonstrator {demonstrator!r}; choose one of "
             f"{', '.join(DEMONSTRATORS)}"
         )
@@ -233,14 +234,14 @@ def _parser() -> argparse.ArgumentParser:
 def _check_out(path: str) -> None:
     """Raises ``ValueError`` unless ``path`` is a file path in a writable folder."""
     if path.endswith("/") or os.path.isdir(path):
-        raise ValueError(f"--out {path!r} is a directory; give a file path")
+        raise UserError(f"--out {path!r} is a directory; give a file path")
     out_dir = os.path.dirname(os.path.abspath(path))
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as err:
-        raise ValueError(f"cannot create the directory of --out: {err}") from None
+        raise UserError(f"cannot create the directory of --out: {err}") from None
     if not os.access(out_dir, os.W_OK):
-        raise ValueError(f"--out directory {out_dir!r} is not writable")
+        raise UserError(f"--out directory {out_dir!r} is not writable")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -251,7 +252,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err} (see --help)", file=sys.stderr)
         return 2
     try:
-        envs.get_spec(args.env)
+        try:
+            envs.get_spec(args.env)
+        except ValueError as err:  # an unknown environment
+            raise UserError(str(err)) from None
         _check_out(args.out)
         expert_config(args.env, args.steps)
         episodes, max_steps = demo_size(args.env, args.episodes, args.max_steps)
@@ -260,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
             args.env, episodes=episodes, max_steps=max_steps, seed=args.seed,
             out=args.out, steps=args.steps, demonstrator=args.demonstrator,
         )
-    except (ValueError, OSError) as err:
+    except (UserError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     m = demos.metadata

@@ -113,6 +113,7 @@ _POLICY_LABELS = {
     "constant_control": "control: constant reward",
     "random_control": "control: random RBF reward",
     "poly_baseline": "polynomial baseline (fresh PPO)",
+    "random_policy": "uniform random actions",
 }
 
 
@@ -131,11 +132,13 @@ def format_summary(row: dict) -> str:
         f"{row['env']}  RBF ({row['width_method']})  K={row['k']} ({row['k_source']})"
         f"  silhouette={_num(row['silhouette'])}  final gap={_num(row['final_gap'])}",
         "",
-        f"{'policy (true return, gymnasium)':<36}{'mean ± std':>18}",
+        f"{'policy (true return)':<36}{'mean ± std':>18}{'normalised':>12}",
     ]
+    norm = row.get("normalised", {})
     for k, label in _POLICY_LABELS.items():
         if k in row["returns"]:
-            lines.append(f"{label:<36}{fmt(row['returns'][k]):>18}")
+            n = "" if norm.get(k) is None else f"{norm[k]:.3f}"
+            lines.append(f"{label:<36}{fmt(row['returns'][k]):>18}{n:>12}")
     lines += [
         "",
         f"reward vs true: corr(expert states)={_num(row['corr_expert'], '{:.3f}')}  "

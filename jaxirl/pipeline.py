@@ -306,6 +306,21 @@ def evaluate_policies(machine: Machine, ppo_states, episodes: int, role: str) ->
     ])
 
 
+def random_policy_returns(cfg: RunConfig, episodes: int) -> np.ndarray:
+    """``[episodes]`` returns of uniform random actions (the normalisation's zero)."""
+    rng = np.random.default_rng(cfg.seed)
+    spec = cfg.spec
+    return evaluate_policy(spec, lambda obs: spec.random_actions(rng, len(obs)),
+                           episodes, seed=eval_seed("random"))
+
+
+def normalised(score: float | None, random: float, expert: float | None) -> float | None:
+    """``(score - random) / (expert - random)``, as the imitation library reports it."""
+    if score is None or expert is None or expert == random:
+        return None
+    return (score - random) / (expert - random)
+
+
 def agreements(cfg: RunConfig, rewards, data: RunData) -> list[dict]:
     """``reward_agreement`` (correlations, EPIC) of each stacked reward."""
     n = int(jax.tree.leaves(rewards)[0].shape[0])

@@ -105,7 +105,17 @@ def _evaluate(cfg, machine, final, data) -> dict[str, Any]:
             st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
                                       data.expert_obs, keys=[keys.control])
             ret[name] = ev(st, "control")
+    ret["random_policy"] = summarise_returns(
+        pipeline.random_policy_returns(cfg, cfg.eval_episodes)
+    )
     return ret
+
+
+def _normalised(returns: dict) -> dict[str, float | None]:
+    """Every policy's mean return as ``(score - random) / (expert - random)``."""
+    rand, expert = returns["random_policy"]["mean"], returns["expert"]["mean"]
+    return {k: pipeline.normalised(v["mean"], rand, expert) for k, v in returns.items()
+            if k not in ("expert", "random_policy")}
 
 
 def _baseline(cfg, data) -> dict | None:
@@ -164,7 +174,8 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     row = {
         "env": cfg.spec.name, "features": "rbf", "width_method": cfg.width_method, "k": k,
         "k_source": k_source, "silhouette": silhouette,
-        "final_gap": float(history[-1]["gap"]), "returns": returns, **agreement,
+        "final_gap": float(history[-1]["gap"]), "returns": returns,
+        "normalised": _normalised(returns), **agreement,
         "poly_baseline": baseline,
         "timings_s": {name: round(v, 2) for name, v in timings.items()},
     }

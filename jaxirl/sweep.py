@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     try:
         cfg = config_from_args(args)
         res = sweep(cfg, progress=not args.quiet)
-    except (UserError, ValueError, OSError) as e:
+    except (UserError, OSError) as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(res["markdown"])

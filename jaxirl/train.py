@@ -108,6 +108,12 @@ def _resumed_config(run_dir: str) -> RunConfig:
             cfg = RunConfig.from_dict(json.load(f))
     except FileNotFoundError:
         raise UserError(f"--resume {run_dir}: no config.json there") from None
+    except (ValueError, TypeError) as e:  # not JSON, or not a RunConfig's fields
+        raise UserError(f"--resume {run_dir}: config.json unreadable ({e})") from None
+    try:
+        cfg.spec
+    except ValueError as e:  # an environment this installation does not know
+        raise UserError(f"--resume {run_dir}: {e}") from None
     return dataclasses.replace(cfg, out=run_dir)
 
 
@@ -122,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ninterrupted; continue with: python -m jaxirl.train --resume {where}",
               file=sys.stderr)
         return 130
-    except (UserError, ValueError, OSError) as e:
+    except (UserError, OSError) as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(outputs.format_summary(row))

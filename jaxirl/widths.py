@@ -62,6 +62,7 @@ import numpy as np
 
 from jaxirl.checks import check_k, check_states, is_int, n_distinct_rows
 from jaxirl.clustering import SKLEARN_THREADS, estimate_intrinsic_dim, kmeans_fit
+from jaxirl.errors import UserError
 from jaxirl.features import (
     LOG_SCALE_MAX,
     LOG_SCALE_MIN,
@@ -138,7 +139,7 @@ class RBFInit(NamedTuple):
 
 def _check_method(width_method: str) -> str:
     if width_method not in WIDTH_METHODS:
-        raise ValueError(
+        raise UserError(
             f"unknown width method {width_method!r}; valid: {', '.join(WIDTH_METHODS)}"
         )
     return width_method
@@ -156,15 +157,15 @@ def _check_rbf_args(
     k = check_k(k, n_distinct_rows(x))
     k_max = k if k_max is None else k_max
     if not is_int(k_max) or k_max < k:
-        raise ValueError(f"k_max must be an int >= K={k}; got {k_max!r}")
+        raise UserError(f"k_max must be an int >= K={k}; got {k_max!r}")
     if intrinsic_dim is not None and not (
         is_int(intrinsic_dim) and 1 <= intrinsic_dim <= big_d
     ):
-        raise ValueError(
+        raise UserError(
             f"intrinsic_dim must be an int in [1, {big_d}]; got {intrinsic_dim!r}"
         )
     if not (isinstance(coverage, (int, float)) and 0.0 <= coverage < np.inf):
-        raise ValueError(f"coverage must be a finite number >= 0; got {coverage!r}")
+        raise UserError(f"coverage must be a finite number >= 0; got {coverage!r}")
     return k, k_max
 
 
@@ -182,12 +183,12 @@ def _standardiser_arrays(
     std = np.asarray(standardiser.std, dtype=np.float64)
     big_d = x.shape[1]
     if mean.shape != (big_d,) or std.shape != (big_d,):
-        raise ValueError(
+        raise UserError(
             f"standardiser has shapes mean {mean.shape}, std {std.shape}; states "
             f"have d={big_d}"
         )
     if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std)) and np.all(std > 0)):
-        raise ValueError("standardiser must have finite mean and finite std > 0")
+        raise UserError("standardiser must have finite mean and finite std > 0")
     return mean, std
 
 
@@ -357,7 +358,7 @@ def init_poly(
     mean = jnp.asarray(standardiser.mean)
     std = jnp.asarray(standardiser.std)
     if mean.shape != (x.shape[1],):
-        raise ValueError(f"standardiser has d={mean.shape}; states have d={x.shape[1]}")
+        raise UserError(f"standardiser has d={mean.shape}; states have d={x.shape[1]}")
     return PolyParams(
         weights=jnp.zeros((poly_dim(x.shape[1]),), dtype=mean.dtype),
         bias=jnp.zeros((), dtype=mean.dtype),

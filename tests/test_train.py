@@ -55,6 +55,13 @@ def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, caps
             np.testing.assert_allclose(fa[k], fb[k], rtol=1e-6, err_msg=k)
     ta, tb = (json.load(open(d / "table_row.json")) for d in (full, part))
     assert ta["returns"] == tb["returns"] and ta["final_gap"] == tb["final_gap"]
+    # Normalised returns: (score - random) / (expert - random), random = uniform actions.
+    r = ta["returns"]
+    rand, expert = r["random_policy"]["mean"], r["expert"]["mean"]
+    assert 5 < rand < 50  # CartPole's random play falls within a few dozen steps
+    fresh = r["learned_reward_policy"]["mean"]
+    np.testing.assert_allclose(ta["normalised"]["learned_reward_policy"],
+                               (fresh - rand) / (expert - rand))
     # The saved reward loads as a pure function of raw observations.
     f = jaxirl.load_reward(full)
     obs = np.zeros((5, 4), np.float32)
@@ -153,3 +160,34 @@ def test_help_says_what_each_default_does(module, capsys):
     for bad in ("(default: None)", "(default: True)", "(default: False)"):
         assert bad not in text, bad
     assert "(run by default)" in text and "(default: 1.0)" in text  # --lr
+
+
+def test_a_bug_keeps_its_traceback(demo_file, tmp_path):
+    # A ValueError from inside the pipeline is not a user's input error: the command
+    # must not turn it into a one-line "error:" and exit 2.
+    code = (
+        "import sys\n"
+        "from jaxirl import pipeline, train\n"
+        "def broken(*a, **k):\n"
+        "    raise ValueError('an internal bug')\n"
+        "pipeline.make_machine = broken\n"
+        f"sys.exit(train.main(['--demos', {demo_file!r}, '--out', "
+        f"{str(tmp_path / 'run')!r}, '--quiet', '--k', '2']))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode not in (0, 2), proc.stderr
+    assert "Traceback" in proc.stderr and "an internal bug" in proc.stderr
+    assert not proc.stderr.startswith("error: ")
+
+
+def test_input_errors_share_one_base():
+    from jaxirl.checkpoint import CheckpointError
+    from jaxirl.demos import DemosError
+    from jaxirl.errors import UserError
+
+    assert issubclass(DemosError, UserError) and issubclass(CheckpointError, UserError)
+    assert issubclass(UserError, ValueError)
+    from jaxirl import checks
+
+    with pytest.raises(UserError, match="K"):
+        checks.check_k(1, 10)
