@@ -22,6 +22,7 @@ medians reported; compile time is reported apart. Contenders:
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import platform
 import statistics
@@ -31,6 +32,8 @@ import time
 # Run as a script, this file's folder comes first on sys.path and its name would shadow
 # the `envs` package: put the repository root there instead.
 sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
+# Compile times are part of what is measured: no persistent compilation cache.
+os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 
 import gymnasium as gym
 import jax

@@ -27,6 +27,8 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# Compile times are part of what is measured: no persistent compilation cache.
+os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 
 import jax
 import numpy as np

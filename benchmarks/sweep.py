@@ -40,6 +40,8 @@ import sys
 import time
 
 sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noqa: E402
+# Compile times are part of what is measured: no persistent compilation cache.
+os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -15,7 +15,10 @@ with brax (``brax.envs.get_environment(name)``). Importing this package first ru
 
 from __future__ import annotations
 
-from envs import _process  # noqa: F401  (first: XLA flags before the backend starts)
+# First, before brax or JAX's backend: the process-wide side effects (envs/_process.py).
+from envs._process import cache_root, compile_cache_dir, disable_compile_cache
+
+# isort: split
 from brax.envs.base import Env  # noqa: E402
 from brax.envs.wrappers.training import (  # noqa: E402
     AutoResetWrapper,
@@ -82,6 +85,9 @@ def make_training_env(env: str | EnvSpec, batch_size: int, **kwargs) -> Env:
 
 
 __all__ = [
+    "cache_root",
+    "compile_cache_dir",
+    "disable_compile_cache",
     "CartPole",
     "CartPoleParams",
     "EnvSpec",

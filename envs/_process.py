@@ -1,6 +1,6 @@
 """The toolkit's process-wide side effects, all of them, in this one module.
 
-Importing ``envs`` (and so ``jaxirl``) runs this first, and it does two things:
+Importing ``envs`` (and so ``jaxirl``) runs this first, and it does three things:
 
 1. **An XLA flag.** It appends ``--xla_cpu_enable_concurrency_optimized_scheduler=false``
    to ``XLA_FLAGS`` (unless the user set that flag), as a guard against an XLA:CPU
@@ -10,6 +10,15 @@ Importing ``envs`` (and so ``jaxirl``) runs this first, and it does two things:
 2. **Quiet brax import.** ``brax.envs`` imports MuJoCo's MJX, which prints "Failed to
    import warp" to stdout when the optional warp backend is absent; the import is done
    here once with stdout redirected (``brax_envs``).
+
+3. **A persistent compilation cache.** XLA compilation is most of a short run on a
+   small CPU, so compiled programs are kept on disk and reused by later processes:
+   ``jax_compilation_cache_dir`` is set to ``<cache>/xla/<host key>`` (``<cache>`` is
+   ``$JAXIRL_CACHE`` or ``~/.cache/jaxirl``, where experts are cached too; the host key
+   names this machine and hashes its CPU model and flags, so a shared home directory
+   never feeds one CPU's code to another), every program cached whatever its compile
+   time. ``JAXIRL_COMPILE_CACHE=0`` turns it off (as does the commands'
+   ``--no-compile-cache``); a cache directory the user set for JAX is left alone.
 
 Nothing else in ``envs`` or ``jaxirl`` changes the process's state on import.
 
@@ -28,8 +37,10 @@ tests/test_envs.py::test_vmapped_ppo_does_not_hang.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import os
+import platform
 import warnings
 
 _NAME = "xla_cpu_enable_concurrency_optimized_scheduler"
@@ -54,6 +65,60 @@ def apply() -> None:
         )
 
 
+def cache_root() -> str:
+    """The toolkit's cache folder: ``$JAXIRL_CACHE`` or ``~/.cache/jaxirl``."""
+    return os.environ.get("JAXIRL_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "jaxirl"
+    )
+
+
+def _host_key() -> str:
+    """``<hostname>-<hash of hostname, architecture, CPU model and flags>``."""
+    cpu = []
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith(("model name", "flags")) and line not in cpu:
+                    cpu.append(line)
+                if len(cpu) == 2:
+                    break
+    except OSError:  # not Linux: the hostname and architecture still separate hosts
+        pass
+    node = platform.node() or "host"
+    digest = hashlib.sha256("|".join([node, platform.machine(), *cpu]).encode())
+    return f"{node}-{digest.hexdigest()[:12]}"
+
+
+def compile_cache_dir() -> str:
+    """Where this host's compiled programs are kept."""
+    return os.path.join(cache_root(), "xla", _host_key())
+
+
+_OFF = ("0", "false", "no", "off")
+
+
+def enable_compile_cache() -> str | None:
+    """Turns JAX's persistent compilation cache on (see the module docstring); returns
+    its folder, or None when ``JAXIRL_COMPILE_CACHE=0`` says not to."""
+    if os.environ.get("JAXIRL_COMPILE_CACHE", "1").lower() in _OFF:
+        return None
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:  # the user's own choice
+        return jax.config.jax_compilation_cache_dir
+    path = compile_cache_dir()
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    return path
+
+
+def disable_compile_cache() -> None:
+    """Turns the persistent compilation cache off here (``--no-compile-cache``)."""
+    import jax
+
+    jax.config.update("jax_enable_compilation_cache", False)
+
+
 def _import_brax_envs():
     """``brax.envs``, imported with its MJX message to stdout swallowed."""
     with contextlib.redirect_stdout(io.StringIO()):
@@ -63,4 +128,5 @@ def _import_brax_envs():
 
 
 apply()
+enable_compile_cache()
 brax_envs = _import_brax_envs()

@@ -81,10 +81,7 @@ class RunConfig:
             name = f"{cfg.spec.slug}-{cfg.width_method}-s{cfg.seed}"
             cfg = dataclasses.replace(cfg, out=os.path.join("runs", name))
         if cfg.cache_dir is None:
-            cache = os.environ.get("JAXIRL_CACHE") or os.path.join(
-                os.path.expanduser("~"), ".cache", "jaxirl"
-            )
-            cfg = dataclasses.replace(cfg, cache_dir=cache)
+            cfg = dataclasses.replace(cfg, cache_dir=envs.cache_root())
         return cfg
 
     def to_dict(self) -> dict[str, Any]:
@@ -124,7 +121,8 @@ def validate(cfg: RunConfig, expert_obs: np.ndarray, ks=None, methods=None) -> N
             checks.check_k(k, n)
     if not 0.0 <= cfg.coverage < float("inf"):
         raise UserError(f"--coverage must be a finite number >= 0, got {cfg.coverage}")
-    for name in ("epochs", "ppo_updates", "eval_episodes", "bandit_trials", "rollout_envs"):
+    for name in ("epochs", "ppo_updates", "eval_episodes", "bandit_trials",
+                 "rollout_envs"):
         if int(getattr(cfg, name)) < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1")
 
@@ -144,7 +142,9 @@ def run_keys(seed: int) -> RunKeys:
     return RunKeys(jax.random.key(seed), fresh, random_weights, control)
 
 
-_EVAL_SEEDS = {"irl_policy": 10_001, "fresh": 10_002, "control": 10_003, "random": 10_004}
+_EVAL_SEEDS = {
+    "irl_policy": 10_001, "fresh": 10_002, "control": 10_003, "random": 10_004,
+}
 
 
 def eval_seed(role: str) -> int:

@@ -19,6 +19,7 @@ import argparse
 import os
 import sys
 
+import envs
 from jaxirl import widths
 from jaxirl.errors import DefaultsHelpFormatter, UserError
 from jaxirl.run_config import RunConfig
@@ -55,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--cache-dir", help="expert/demonstration cache (default $JAXIRL_CACHE or "
       "~/.cache/jaxirl)")
     a("--quiet", action="store_true", help="no progress bar")
+    a("--no-compile-cache", dest="compile_cache", action="store_false",
+      help="do not reuse or keep compiled programs (the persistent compilation "
+      "cache under $JAXIRL_CACHE/xla is on by default)")
     return p
 
 
@@ -84,6 +88,8 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if not args.compile_cache:
+        envs.disable_compile_cache()
     try:
         cfg = config_from_args(args)
         res = sweep(cfg, progress=not args.quiet)

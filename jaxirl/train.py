@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--resume", metavar="RUN_DIR", help="continue an interrupted run from its "
       "directory (its config.json is used; other options are ignored)")
     a("--quiet", action="store_true", help="no progress bar")
+    a("--no-compile-cache", dest="compile_cache", action="store_false",
+      help="do not reuse or keep compiled programs (the persistent compilation "
+      "cache under $JAXIRL_CACHE/xla is on by default)")
     return p
 
 
@@ -119,6 +122,8 @@ def _resumed_config(run_dir: str) -> RunConfig:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if not args.compile_cache:
+        envs.disable_compile_cache()
     cfg = None
     try:
         cfg = _resumed_config(args.resume) if args.resume else config_from_args(args)
