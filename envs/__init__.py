@@ -29,8 +29,8 @@ from brax.envs.wrappers.training import (  # noqa: E402
 from envs.cartpole import CartPole, CartPoleParams  # noqa: E402
 from envs.pendulum import Pendulum, PendulumParams  # noqa: E402
 from envs.registry import env_names, get_spec, register  # noqa: E402
-from envs.spec import EnvSpec, IRLDefaults  # noqa: E402
-from envs.wrappers import RandomAutoResetWrapper  # noqa: E402
+from envs.spec import EnvSpec, IRLDefaults, is_discrete  # noqa: E402
+from envs.wrappers import ClipActionWrapper, RandomAutoResetWrapper  # noqa: E402
 
 
 def make(
@@ -40,6 +40,7 @@ def make(
     batch_size: int | None = None,
     auto_reset: bool = False,
     reset: str = "random",
+    clip_actions: bool = False,
     **kwargs,
 ) -> Env:
     """Makes an environment, optionally wrapped with brax's training wrappers.
@@ -55,6 +56,8 @@ def make(
       reset: with ``auto_reset``, ``"random"`` restarts from a fresh random state
         (``RandomAutoResetWrapper``), ``"first"`` from the env's first state (brax's
         ``AutoResetWrapper``).
+      clip_actions: clip continuous actions to the spec's ``action_bounds`` first
+        (``ClipActionWrapper``, innermost).
       **kwargs: passed to the environment's constructor (e.g. ``params=``).
 
     Returns:
@@ -64,6 +67,8 @@ def make(
     if reset not in ("random", "first"):
         raise ValueError(f"reset must be 'random' or 'first', got {reset!r}")
     out = spec.make(**kwargs)
+    if clip_actions and not is_discrete(out):
+        out = ClipActionWrapper(out, *spec.action_bounds)
     if episode_length is not None:
         out = EpisodeWrapper(out, int(episode_length), action_repeat=1)
     if batch_size is not None:
@@ -74,12 +79,14 @@ def make(
 
 
 def make_training_env(env: str | EnvSpec, batch_size: int, **kwargs) -> Env:
-    """``make`` with the original's time limit, ``batch_size`` envs and random auto-reset."""
+    """``make`` with the original's time limit, ``batch_size`` envs, random auto-reset
+    and actions clipped to the spec's bounds."""
     return make(
         env,
         episode_length=get_spec(env).time_limit,
         batch_size=batch_size,
         auto_reset=True,
+        clip_actions=True,
         **kwargs,
     )
 
@@ -90,6 +97,7 @@ __all__ = [
     "disable_compile_cache",
     "CartPole",
     "CartPoleParams",
+    "ClipActionWrapper",
     "EnvSpec",
     "IRLDefaults",
     "Pendulum",
@@ -97,6 +105,7 @@ __all__ = [
     "RandomAutoResetWrapper",
     "env_names",
     "get_spec",
+    "is_discrete",
     "make",
     "make_training_env",
     "register",

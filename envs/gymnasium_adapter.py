@@ -19,6 +19,8 @@ import numpy as np
 import envs as jenvs
 from brax.envs.base import Env
 
+from envs.spec import is_discrete
+
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
@@ -38,7 +40,7 @@ def make_gymnasium(env: str | jenvs.EnvSpec, *, time_limit: bool = True) -> gym.
 
 def _gym_action(env: Env, action: np.ndarray):
     """One row of a JAX policy's actions as the gymnasium original takes it."""
-    if env.discrete_actions:
+    if is_discrete(env):
         return int(action)
     return np.asarray(action, np.float32).reshape(env.action_size)
 
@@ -224,7 +226,9 @@ def run_episodes(
     gym_envs = [make_gymnasium(name) for _ in range(episodes)]
     obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(gym_envs)])
     limit = max_steps or jenvs.get_spec(name).time_limit
-    traj = [dict(o=[ob], a=[], r=[], te=[], tr=[]) for ob in obs]
+    # Copies: ``obs`` is overwritten row by row below, and a view would turn every
+    # episode's first recorded observation into its last.
+    traj = [dict(o=[ob.copy()], a=[], r=[], te=[], tr=[]) for ob in obs]
     active = np.ones(episodes, bool)
     for t in range(limit):
         acts = np.asarray(policy(obs.astype(np.float32)))

@@ -367,7 +367,6 @@ CONTINUOUS_SPEC = EnvSpec(
     make=ContinuousMountainCar,
     time_limit=ContinuousMountainCar.max_episode_steps,
     gym_id="MountainCarContinuous-v0",
-    sample_actions=lambda rng, n: rng.uniform(-1, 1, (n, 1)).astype(np.float32),
     transition_reward=continuous_reward,
     state_reward=continuous_goal_reward,
     # 16 envs x 256 steps x 488 updates (2e6 steps), 10 epochs of 16 minibatches,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from brax.envs.base import Env
 
-from envs import acrobot, cartpole, mountain_car, pendulum
+from envs import acrobot, brax_suite, cartpole, mountain_car, pendulum
 from envs._process import brax_envs
 from envs.spec import EnvSpec
 
@@ -54,15 +54,19 @@ def get_spec(env: str | EnvSpec | Env) -> EnvSpec:
     gets a minimal one (``spec_of_env``).
 
     Raises:
-      ValueError: naming the unknown environment and the known ones.
+      ValueError: naming the unknown environment and the known ones (``brax/<name>``
+        for brax's own environments, ``brax/<name>@<backend>`` for a backend).
     """
     if isinstance(env, EnvSpec):
         return env
     if isinstance(env, Env):
         return spec_of_env(env)
+    if brax_suite.is_brax_name(env) and env not in _SPECS:
+        return register(brax_suite.brax_spec(env))  # brax's own, made when first named
     try:
         return _SPECS[env]
     except (KeyError, TypeError):
         raise ValueError(
-            f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}"
+            f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}, "
+            "and brax's as brax/<name>[@backend]"
         ) from None

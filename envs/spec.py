@@ -16,6 +16,15 @@ import numpy as np
 from brax.envs.base import Env
 
 
+def is_discrete(env: Env) -> bool:
+    """Whether ``env`` takes integer actions below ``action_size``.
+
+    An env says so with a ``discrete_actions = True`` attribute; brax's own environments
+    have none and are continuous (actions in ``[-1, 1]^action_size``).
+    """
+    return bool(getattr(env, "discrete_actions", False))
+
+
 @dataclasses.dataclass(frozen=True)
 class IRLDefaults:
     """The IRL run's settings for an environment (the report's, where it has them).
@@ -53,7 +62,7 @@ class EnvSpec:
     the JAX environment; without ``state_reward`` / ``transition_reward`` / grid the
     learned reward's correlations, EPIC and reward figures are skipped; without
     ``sample_actions``, random actions are uniform over the env's actions (integers
-    below ``action_size`` if ``discrete_actions``, else ``[-1, 1]^action_size``).
+    below ``action_size`` if ``discrete_actions``, else uniform over ``action_bounds``).
 
     Attributes:
       name: the registry name (``--env``).
@@ -84,6 +93,12 @@ class EnvSpec:
       scripted_policy: a hand-written demonstrator, ``obs [N, d] (numpy) -> actions
         [N, ...]``, that is not PPO (``jaxirl.experts --demonstrator scripted``), or
         None.
+      action_bounds: ``(low, high)`` of every coordinate of a continuous action (the
+        original's action space). A policy's actions are clipped to it before they
+        reach the environment, as stable-baselines3 and gymnasium's ``ClipAction`` do:
+        the Gaussian stays unbounded for PPO's log-probabilities, but an env that
+        charges for the action (MountainCarContinuous) is never paid more than the
+        bounds allow.
     """
 
     name: str
@@ -103,6 +118,7 @@ class EnvSpec:
     phys_to_obs: Callable[[np.ndarray], np.ndarray] = lambda phys: phys
     obs_to_phys: Callable[[np.ndarray], np.ndarray] = lambda obs: obs
     scripted_policy: Callable[[np.ndarray], np.ndarray] | None = None
+    action_bounds: tuple[float, float] = (-1.0, 1.0)
 
     def __post_init__(self):
         if self.irl is None:
@@ -113,9 +129,10 @@ class EnvSpec:
         if self.sample_actions is not None:
             return self.sample_actions(rng, n)
         env = self.make()
-        if env.discrete_actions:
+        if is_discrete(env):
             return rng.integers(0, env.action_size, n).astype(np.int32)
-        return rng.uniform(-1.0, 1.0, (n, env.action_size)).astype(np.float32)
+        lo, hi = self.action_bounds
+        return rng.uniform(lo, hi, (n, env.action_size)).astype(np.float32)
 
     @property
     def slug(self) -> str:

@@ -98,3 +98,16 @@ class RandomAutoResetWrapper(Wrapper):
         n_done = jnp.sum(done)
         branch = jnp.where(n_done == 0, 0, jnp.where(n_done <= few, 1, 2))
         return jax.lax.switch(branch, [none, some, draw(batch)], key)
+
+
+class ClipActionWrapper(Wrapper):
+    """Clips continuous actions to ``[low, high]`` before the environment sees them
+    (gymnasium's ``ClipAction``). Innermost, so the episode and auto-reset wrappers
+    above it are unchanged; discrete actions pass through."""
+
+    def __init__(self, env, low: float, high: float):
+        super().__init__(env)
+        self.low, self.high = float(low), float(high)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return self.env.step(state, jnp.clip(action, self.low, self.high))

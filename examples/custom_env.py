@@ -8,7 +8,9 @@ the learned reward is evaluated under the true reward in the JAX environment its
 What the toolkit needs of an environment (``envs.EnvSpec``; only the first three are
 required): ``name``, ``make`` (the constructor of a ``brax.envs.Env`` with
 ``reset(rng) -> State``, ``step(state, action) -> State``, ``observation_size``,
-``action_size``, ``discrete_actions``), ``time_limit``; optionally ``state_reward`` and
+``action_size``, and ``discrete_actions = True`` if its actions are integers),
+``time_limit``; optionally ``action_bounds`` (continuous actions are clipped to it,
+default ``[-1, 1]``), ``state_reward`` and
 ``grid_ranges`` (correlations and figures), ``transition_reward`` (EPIC),
 ``scripted_policy`` (demonstrations without PPO), ``ppo`` (PPOConfig fields) and
 ``irl`` (run defaults). A bare ``brax.envs.Env`` object works too

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from envs.registry import get_spec
+from envs.spec import is_discrete
 from jaxirl.errors import UserError
 from jaxirl.types import Demonstrations
 
@@ -190,7 +191,7 @@ def _env_sizes(env_name: str) -> tuple[int, bool, int]:
     except ValueError as err:
         raise DemosError(str(err)) from err
     env = spec.make()
-    return int(env.observation_size), bool(env.discrete_actions), int(env.action_size)
+    return int(env.observation_size), is_discrete(env), int(env.action_size)
 
 
 def _check_environment(demos: Demonstrations, source: str, env_name) -> None:

@@ -126,6 +126,41 @@ def _policy_name(policy) -> str:
     return f"scripted: {policy.__name__}" + (f" ({doc[0]})" if doc else "")
 
 
+def with_action_noise(env_name: str, policy, fraction: float, seed: int):
+    """``policy`` with each action replaced, with probability ``fraction``, by a
+    uniform random one (``EnvSpec.random_actions``; a numpy stream seeded by ``seed``)."""
+    if fraction == 0.0:
+        return policy
+    spec, rng = envs.get_spec(env_name), np.random.default_rng([seed, 0xAC7])
+
+    def noisy(obs):
+        actions = np.array(policy(obs))
+        swap = rng.random(len(obs)) < fraction
+        actions[swap] = spec.random_actions(rng, len(obs))[swap]
+        return actions
+
+    return noisy
+
+
+def with_obs_noise(eps, sigma: float, seed: int):
+    """Gaussian sensor noise on recorded observations: per coordinate, ``sigma`` times
+    that coordinate's standard deviation over all the episodes' observations."""
+    if sigma == 0.0:
+        return eps
+    rng = np.random.default_rng([seed, 0x0B5])
+    scale = sigma * np.concatenate(eps.observations).std(0)
+    noisy = [(o + rng.normal(size=o.shape) * scale).astype(o.dtype)
+             for o in eps.observations]
+    return eps._replace(observations=noisy)
+
+
+def _check_noise(action_noise: float, obs_noise: float) -> None:
+    if not 0.0 <= action_noise <= 1.0:
+        raise UserError(f"--action-noise must be in [0, 1], got {action_noise}")
+    if not (np.isfinite(obs_noise) and obs_noise >= 0.0):
+        raise UserError(f"--obs-noise must be a finite number >= 0, got {obs_noise}")
+
+
 def make_demos(
     env_name: str,
     *,
@@ -136,6 +171,8 @@ def make_demos(
     steps: int | None = None,
     expert: tuple[ppo.PPOState, np.ndarray] | None = None,
     demonstrator: str = "ppo",
+    action_noise: float = 0.0,
+    obs_noise: float = 0.0,
 ) -> demos_lib.Demonstrations:
     """Trains (or reuses) an expert and records demonstrations in gymnasium.
 
@@ -151,6 +188,12 @@ def make_demos(
         steps=steps)`` to reuse instead of training.
       demonstrator: ``"ppo"`` (a PPO expert) or ``"scripted"`` (the spec's
         hand-written controller, evaluated the same way).
+      action_noise: the fraction of the demonstrator's actions replaced by uniform
+        random ones while recording (``with_action_noise``; the evaluation
+        statistics are the clean demonstrator's, the demonstration returns the
+        noisy one's).
+      obs_noise: Gaussian noise on the recorded observations, in units of each
+        coordinate's standard deviation (``with_obs_noise``).
 
     Returns:
       The ``Demonstrations``; ``metadata`` records the environment, seed, the
@@ -163,6 +206,7 @@ def make_demos(
             f"{', '.join(DEMONSTRATORS)}"
         )
     episodes, max_steps = demo_size(env_name, episodes, max_steps)
+    _check_noise(action_noise, obs_noise)
     cfg = expert_config(env_name, steps)
     t0 = time.perf_counter()
     train_seconds = None  # trained elsewhere, or not trained
@@ -176,8 +220,10 @@ def make_demos(
         state, eval_returns = expert
         policy, name = ppo.as_numpy_policy(env_name, cfg, state), "ppo, greedy"
     eps = episodes_lib.run_episodes(
-        env_name, policy, episodes, seed=seed, max_steps=max_steps
+        env_name, with_action_noise(env_name, policy, action_noise, seed), episodes,
+        seed=seed, max_steps=max_steps,
     )
+    eps = with_obs_noise(eps, obs_noise, seed)
     meta = {
         "environment": envs.get_spec(env_name).name,
         "seed": int(seed),
@@ -190,6 +236,8 @@ def make_demos(
         "num_episodes": int(episodes),
         "max_steps": int(max_steps),
         "policy": name,
+        "action_noise": float(action_noise),
+        "obs_noise": float(obs_noise),
         "train_steps": int(cfg.total_steps) if demonstrator == "ppo" else None,
         "train_seconds": train_seconds,
         "ppo_config": dataclasses.asdict(cfg) if demonstrator == "ppo" else None,
@@ -228,6 +276,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="training and episode seed")
     p.add_argument("--steps", type=int, default=None,
                    help="PPO training env steps (default: the environment's budget)")
+    p.add_argument("--action-noise", type=float, default=0.0,
+                   help="fraction of the demonstrator's actions replaced by uniform "
+                   "random ones")
+    p.add_argument("--obs-noise", type=float, default=0.0,
+                   help="Gaussian noise on the recorded observations, in units of "
+                   "each coordinate's standard deviation")
     return p
 
 
@@ -259,19 +313,22 @@ def main(argv: list[str] | None = None) -> int:
         _check_out(args.out)
         expert_config(args.env, args.steps)
         episodes, max_steps = demo_size(args.env, args.episodes, args.max_steps)
+        _check_noise(args.action_noise, args.obs_noise)
         t0 = time.perf_counter()
         demos = make_demos(
             args.env, episodes=episodes, max_steps=max_steps, seed=args.seed,
             out=args.out, steps=args.steps, demonstrator=args.demonstrator,
+            action_noise=args.action_noise, obs_noise=args.obs_noise,
         )
     except (UserError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     m = demos.metadata
     how = (f"trained {m['train_steps']} steps" if m["train_steps"] else m["policy"])
+    where = "gymnasium" if envs.get_spec(args.env).gym_id else "JAX-environment"
     print(
         f"{args.env}: expert {how}, ready in {time.perf_counter() - t0:.1f} s (compile "
-        f"included); gymnasium evaluation over {m['expert_eval_episodes']} episodes: "
+        f"included); {where} evaluation over {m['expert_eval_episodes']} episodes: "
         f"{m['expert_mean_return']:.1f} +- {m['expert_std_return']:.1f}\n"
         f"demonstrations: {demos.num_episodes} episodes x <= {max_steps} steps "
         f"({demos.num_transitions} transitions), mean return "

@@ -373,3 +373,43 @@ def test_scripted_demonstrator_needs_a_controller():
         experts.scripted_demonstrator(spec)
     with pytest.raises(ValueError, match="unknown demonstrator"):
         experts.make_demos("CartPole-v1", demonstrator="oracle")
+
+
+@pytest.mark.parametrize("name", ["seals/CartPole-v0", "Pendulum-v1"])
+def test_noisy_demonstrators_make_valid_files(tmp_path, name):
+    # Action noise replaces about the given fraction of actions (same seeds, so the
+    # first step's observations agree and the actions differ only where swapped);
+    # observation noise perturbs every recorded coordinate; both files validate.
+    from jaxirl import experts
+
+    clean = experts.make_demos(name, episodes=2, max_steps=40, seed=3,
+                               demonstrator="scripted")
+    path = tmp_path / "noisy.npz"
+    experts.make_demos(name, episodes=2, max_steps=40, seed=3, out=path,
+                       demonstrator="scripted", action_noise=1.0)
+    noisy = dm.load_demos(path, env_name=name)
+    assert noisy.metadata["action_noise"] == 1.0
+    np.testing.assert_array_equal(noisy.observations[0], clean.observations[0])
+    assert noisy.metadata["demo_mean_return"] != clean.metadata["demo_mean_return"]
+    path = tmp_path / "sensor.npz"
+    experts.make_demos(name, episodes=2, max_steps=40, seed=3, out=path,
+                       demonstrator="scripted", obs_noise=0.1)
+    sensor = dm.load_demos(path, env_name=name)
+    diff = np.abs(dm.expert_states(sensor) - dm.expert_states(clean))
+    scale = dm.expert_states(clean).std(0)
+    assert (diff > 0).all() and np.allclose(diff.mean(0) / scale, 0.08, rtol=0.5)
+    np.testing.assert_array_equal(sensor.actions, clean.actions)
+
+
+@pytest.mark.parametrize("flag, value, match", [
+    ("--action-noise", "1.5", "--action-noise must be in"),
+    ("--obs-noise", "-1", "--obs-noise must be"),
+    ("--obs-noise", "nan", "--obs-noise must be"),
+])
+def test_bad_noise_options_are_one_line_errors(tmp_path, capsys, flag, value, match):
+    from jaxirl import experts
+
+    argv = ["--env", "CartPole-v1", "--out", str(tmp_path / "x.npz"), flag, value]
+    assert experts.main(argv) == 2
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()

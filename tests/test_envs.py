@@ -311,7 +311,8 @@ def test_registered_with_brax():
 
 def test_unknown_env_lists_known():
     known = ", ".join(envs.env_names())
-    with pytest.raises(ValueError, match=f"known environments: {re.escape(known)}$"):
+    pattern = f"known environments: {re.escape(known)}, and brax's as brax/<name>"
+    with pytest.raises(ValueError, match=pattern):
         envs.make("NoSuchEnv-v0")
 
 
@@ -346,6 +347,19 @@ def test_policy_evaluation_in_gymnasium():
     assert all(o.shape == (51, 3) for o in ep.observations)
     assert all(t[-1] and not t[:-1].any() for t in ep.truncations)
     assert np.all(ep.returns < 0)
+
+
+def test_recorded_episodes_start_at_the_reset_observation():
+    # Each recorded episode starts where gymnasium's reset put it (a regression: the
+    # first observation was a view into the batch buffer and ended up the last one).
+    import gymnasium as gym
+
+    left = lambda obs: np.zeros(len(obs), np.int32)  # noqa: E731
+    ep = gym_adapter.run_episodes("CartPole-v1", left, episodes=3, seed=7)
+    for i, o in enumerate(ep.observations):
+        first = gym.make("CartPole-v1").reset(seed=7 + i)[0]
+        np.testing.assert_array_equal(o[0], first)
+        assert not np.array_equal(o[0], o[-1])
 
 
 @pytest.mark.parametrize("n_done", [0, 1, 3, 4, 5, 64])

@@ -65,7 +65,7 @@ def test_pendulum_state_reward_close_to_true_reward():
     thd = rng.uniform(-8, 8, 500)
     obs = jnp.asarray(np.stack([np.cos(th), np.sin(th), thd], -1), jnp.float32)
     spec = envs.get_spec("Pendulum-v1")
-    acts = jnp.asarray(spec.sample_actions(rng, 500))
+    acts = jnp.asarray(spec.random_actions(rng, 500))
     nxt = jnp.roll(obs, 1, 0)
 
     def state_only(s, a, s2):

@@ -40,7 +40,7 @@ def _play_action(spec, rng, obs):
     """Mostly the scripted controller (so the goal and the far swings are reached),
     a random action otherwise."""
     if rng.random() < 0.3:
-        return spec.sample_actions(rng, 1)[0]
+        return spec.random_actions(rng, 1)[0]
     return np.asarray(spec.scripted_policy(np.asarray(obs)[None]))[0]
 
 
@@ -213,7 +213,7 @@ def _uniform_transitions(name, n=4096):
     rng = np.random.default_rng(1)
     lo, hi = np.asarray(spec.grid_ranges, np.float32).T
     states = rng.uniform(lo, hi, (n, 2)).astype(np.float32)
-    actions = spec.sample_actions(rng, n)
+    actions = spec.random_actions(rng, n)
     s0 = env.reset(jax.random.key(0))
     nxt = jax.jit(jax.vmap(lambda s, a: env.step(s0.replace(pipeline_state=s), a)))(
         jnp.asarray(states), jnp.asarray(actions)

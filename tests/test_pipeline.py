@@ -25,7 +25,7 @@ def _random_policy(spec, seed=0):
     return lambda obs: spec.random_actions(rng, len(obs))
 
 
-@pytest.mark.parametrize("name", envs.env_names())
+@pytest.mark.parametrize("name", envs.env_names() + ("brax/inverted_pendulum",))
 def test_each_environment_runs_a_tiny_irl_epoch(name):
     # Demonstrations from the env's scripted controller (random play where it has
     # none), one jitted IRL epoch: a finite gap and weights that moved.

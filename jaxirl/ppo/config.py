@@ -122,7 +122,9 @@ def default_config(
     Args:
       env: a registered name (``envs.env_names()``) or an ``EnvSpec``.
       warm_start: settings for repeated warm-started ``train`` calls (the IRL loop):
-        no learning-rate annealing.
+        no learning-rate annealing, unless the environment sets an
+        ``anneal_horizon`` (then the rate decays over that many updates in all, as
+        the optimiser's step count carries over from one call to the next).
       **overrides: ``PPOConfig`` fields to replace.
 
     Returns:
@@ -133,7 +135,7 @@ def default_config(
     """
     spec = envs.get_spec(env)
     cfg = dataclasses.replace(PPOConfig(), **spec.ppo)
-    if warm_start:
+    if warm_start and cfg.anneal_horizon is None:
         cfg = dataclasses.replace(cfg, anneal_lr=False)
     return dataclasses.replace(cfg, **overrides)
 

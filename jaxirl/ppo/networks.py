@@ -17,7 +17,7 @@ import numpy as np
 from brax.envs.base import Env
 
 import envs
-from envs.spec import EnvSpec
+from envs.spec import EnvSpec, is_discrete
 from jaxirl.ppo.config import PPOConfig
 from jaxirl.ppo.state import PolicyParams, PPOState
 from jaxirl.ppo.stats import normalize_obs
@@ -117,7 +117,7 @@ def _make_network(env: str | EnvSpec, config: PPOConfig) -> tuple[ActorCritic, E
     base = envs.make(env)
     net = ActorCritic(
         action_size=base.action_size,
-        discrete=bool(base.discrete_actions),
+        discrete=is_discrete(base),
         hidden_sizes=config.hidden_sizes,
         activation=config.activation,
         init_log_std=config.init_log_std,
@@ -204,10 +204,12 @@ def make_policy(
     Returns:
       ``policy``: ``state_or_params`` is a ``PPOState`` or ``PolicyParams``;
       observations ``[N, d]`` to actions ``[N]`` int32 (discrete) or ``[N, a]``
-      float32 (continuous; unclipped, the env clips). Jittable.
+      float32 (continuous, clipped to the spec's ``action_bounds``, as the training
+      env clips them). Jittable.
     """
     network, base = _make_network(env, config)
-    discrete = bool(base.discrete_actions)
+    discrete = is_discrete(base)
+    low, high = envs.get_spec(env).action_bounds
 
     def policy(
         state_or_params: PPOState | PolicyParams,
@@ -217,6 +219,7 @@ def make_policy(
         if key is None and not deterministic:
             raise ValueError("a stochastic policy needs a key")
         pp = _as_policy_params(state_or_params)
-        return _act(network.apply, config, discrete, deterministic, pp, obs, key)[-1]
+        action = _act(network.apply, config, discrete, deterministic, pp, obs, key)[-1]
+        return action if discrete else jnp.clip(action, low, high)
 
     return policy

@@ -15,7 +15,7 @@ from brax.envs.base import Env
 from brax.envs.base import State as EnvState
 
 import envs
-from envs.spec import EnvSpec
+from envs.spec import EnvSpec, is_discrete
 from jaxirl.ppo.config import PPOConfig
 from jaxirl.ppo.networks import (
     _act,
@@ -164,7 +164,7 @@ def rollout(
     network, base = _make_network(env, config)
     train_env = envs.make_training_env(env, num_envs)
     step = make_env_step(
-        train_env, network.apply, config, bool(base.discrete_actions), deterministic
+        train_env, network.apply, config, is_discrete(base), deterministic
     )
     k_reset, k_act = jax.random.split(key)
 

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import optax
 
 import envs
-from envs.spec import EnvSpec
+from envs.spec import EnvSpec, is_discrete
 from jaxirl.ppo.config import PPOConfig, learning_rate, make_optimizer
 from jaxirl.ppo.losses import (
     PPOBatch,
@@ -210,7 +210,7 @@ def make_ppo(
       ``clip_frac``, ``lr``. Both are pure: wrap them in ``jax.jit`` / ``jax.vmap``.
     """
     network, base = _make_network(env, config)
-    discrete = bool(base.discrete_actions)
+    discrete = is_discrete(base)
     obs_size = int(base.observation_size)
     train_env = envs.make_training_env(env, config.num_envs)
     tx = make_optimizer(config)

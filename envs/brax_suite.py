@@ -1,0 +1,95 @@
+"""brax's own environments as ``brax/<name>`` (``brax/<name>@<backend>`` for a backend).
+
+There is no gymnasium original: the expert, the demonstrations and every evaluation run
+in the JAX environment itself, and the true reward is the environment's own. A spec is
+made the first time its name is asked for (``envs.get_spec``) and registered then.
+
+The default backend is ``spring``: on the 2-core CPU it steps these environments 2-3x
+faster than ``positional`` and ``generalized`` and its PPO experts train fastest
+(``benchmarks/brax_backends.py``; the figures are in the README).
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+from envs._process import brax_envs
+from envs.spec import EnvSpec, IRLDefaults
+
+PREFIX = "brax/"
+BACKENDS = ("spring", "positional", "generalized")
+DEFAULT_BACKEND = "spring"
+
+# PPO settings (continuous actions, running observation statistics) that make an expert
+# of brax's balancing tasks in under a minute on the CPU (gamma 0.995: with 0.99 the
+# inverted pendulum's expert drifts off in one episode in ten); names not listed get the
+# default. The rate decays over 300 updates also in the IRL loop's warm-started calls
+# (``anneal_horizon``), where a constant 1e-3 left even the constant-reward control
+# short of 1000 steps.
+_PPO = {
+    "default": dict(
+        num_envs=16, num_steps=128, num_updates=300, update_epochs=4, num_minibatches=4,
+        gamma=0.995, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.0, lr=1e-3,
+        anneal_lr=True, anneal_horizon=300, normalize_obs=True,
+        reward_scale=0.1,
+    ),
+}
+# brax's episodes are 1000 steps; demonstrations and IRL rollouts use the first 200.
+# 10 epochs x 30 warm-started updates give the IRL policy and the fresh one the
+# expert's own PPO budget (300 updates): with 5 x 20, even the constant-reward control
+# stops short of surviving 1000 steps on brax/inverted_pendulum.
+_IRL = IRLDefaults(
+    demo_episodes=10, demo_steps=200, k_candidates=(2, 3, 4, 5, 6, 8), bandit_trials=12,
+    epochs=10, ppo_updates=30,
+)
+TIME_LIMIT = 1000
+
+
+def is_brax_name(name: object) -> bool:
+    return isinstance(name, str) and name.startswith(PREFIX)
+
+
+def parse(name: str) -> tuple[str, str]:
+    """``brax/<env>[@<backend>]`` -> ``(env, backend)``.
+
+    Raises:
+      ValueError: for an environment brax does not have or an unknown backend.
+    """
+    env_name, _, backend = name[len(PREFIX):].partition("@")
+    backend = backend or DEFAULT_BACKEND
+    known = sorted(n for n, cls in brax_envs._envs.items()
+                   if cls.__module__.startswith("brax."))  # not the ports registered there
+    if env_name not in known:
+        raise ValueError(
+            f"brax has no environment {env_name!r}; brax's environments: "
+            f"{', '.join(known)}"
+        )
+    if backend not in BACKENDS:
+        raise ValueError(
+            f"unknown brax backend {backend!r} in {name!r}; known: {', '.join(BACKENDS)}"
+        )
+    return env_name, backend
+
+
+def brax_spec(name: str) -> EnvSpec:
+    """The spec of ``brax/<env>[@<backend>]`` (see the module docstring)."""
+    env_name, backend = parse(name)
+
+    def load(**kwargs):
+        with warnings.catch_warnings():  # brax's "not actively maintained" notice
+            warnings.filterwarnings("ignore", message="Brax System", category=UserWarning)
+            return brax_envs.get_environment(env_name, backend=backend, **kwargs)
+
+    build = functools.cache(load)  # loading the system costs a second: once a process
+
+    def make(**kwargs):
+        return load(**kwargs) if kwargs else build()
+
+    return EnvSpec(
+        name=name,
+        make=make,
+        time_limit=TIME_LIMIT,
+        ppo=_PPO.get(env_name, _PPO["default"]),
+        irl=_IRL,
+    )
