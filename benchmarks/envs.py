@@ -50,10 +50,13 @@ except ImportError:  # optional
 
 
 def _actions(name, key, batch):
-    if name == "Pendulum-v1":
-        return jax.random.uniform(key, (batch, 1), minval=-2.0, maxval=2.0)
-    # One random bit per env (cheaper than randint's rejection-free modulo on threefry).
-    return (jax.random.bits(key, (batch,), jnp.uint32) & 1).astype(jnp.int32)
+    spec, env = envs.get_spec(name), envs.make(name)
+    if not envs.is_discrete(env):
+        lo, hi = spec.action_bounds
+        return jax.random.uniform(key, (batch, env.action_size), minval=lo, maxval=hi)
+    if env.action_size == 2:  # one random bit per env (cheaper than randint on threefry)
+        return (jax.random.bits(key, (batch,), jnp.uint32) & 1).astype(jnp.int32)
+    return jax.random.randint(key, (batch,), 0, env.action_size)
 
 
 def make_ours(name, batch, steps):
@@ -71,6 +74,9 @@ def make_ours(name, batch, steps):
         return jax.lax.scan(body, carry, None, steps)[0][2]
 
     return run
+
+
+BARE = ("Pendulum-v1", "CartPole-v1")
 
 
 def make_bare(name, batch, steps):
@@ -145,11 +151,10 @@ def gym_single(name, steps):
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     t0 = time.perf_counter()
-    for _ in range(steps):
-        a = rng.uniform(-2, 2, (1,)).astype(np.float32) if name == "Pendulum-v1" else int(
-            rng.integers(2)
-        )
-        _, _, te, tr, _ = env.step(a)
+    spec = envs.get_spec(name)
+    acts = spec.random_actions(rng, steps)
+    for a in acts:
+        _, _, te, tr, _ = env.step(a if a.ndim else int(a))
         if te or tr:
             env.reset()
     return steps / (time.perf_counter() - t0)
@@ -190,14 +195,17 @@ def main():
         f"{platform.processor() or platform.machine()}; medians of {args.repeats} "
         "interleaved repeats; steps/s in millions (M) unless marked k"
     )
+    ratio = lambda a, b: "—" if b is None else f"{a / b:.2f}"  # noqa: E731
     fmt = lambda v: "—" if v is None else (f"{v / 1e6:.2f}M" if v >= 1e5 else f"{v / 1e3:.0f}k")  # noqa: E731
     rows = []
     for name in args.envs.split(","):
         single = statistics.median(gym_single(name, 20_000) for _ in range(3))
         for batch in batches:
             steps = 20_000 if batch == 1 else max(500, 2_000_000 // batch)
-            makers = {"jaxirl": make_ours, "bare": make_bare}
-            if gymnax is not None:
+            makers = {"jaxirl": make_ours}
+            if name in BARE:  # hand-written jnp loops for the first two ports
+                makers["bare"] = make_bare
+            if gymnax is not None and name in gymnax.registered_envs:
                 makers["gymnax"] = make_gymnax
             exes, comp = {}, {}
             for k, make in makers.items():
@@ -209,7 +217,7 @@ def main():
                     times[k].append(timed(exes[k], r + 1))
             sps = {k: steps * batch / statistics.median(v) for k, v in times.items()}
             vec = None
-            if name.startswith("CartPole") and batch > 1:
+            if name == "CartPole-v1" and batch > 1:
                 vec = statistics.median(
                     gym_vector(name, batch, max(50, 200_000 // batch)) for _ in range(3)
                 )
@@ -218,7 +226,7 @@ def main():
             gx = sps.get("gymnax")
             print(
                 f"| {name} | {batch} | {fmt(ours)} | {comp['jaxirl']:.2f} s | "
-                f"{fmt(sps['bare'])} | {ours / sps['bare']:.2f} | {fmt(gx)} | "
+                f"{fmt(sps.get('bare'))} | {ratio(ours, sps.get('bare'))} | {fmt(gx)} | "
                 f"{'—' if gx is None else f'{ours / gx:.2f}'} | {fmt(single)} | "
                 f"{ours / single:.0f} | {fmt(vec)} | "
                 f"{'—' if vec is None else f'{ours / vec:.2f}'} |",
@@ -234,7 +242,7 @@ def main():
         ours, gx = sps["jaxirl"], sps.get("gymnax")
         print(
             f"| {name} | {batch} | {fmt(ours)} | {comp['jaxirl']:.2f} s | "
-            f"{fmt(sps['bare'])} | {ours / sps['bare']:.2f} | {fmt(gx)} | "
+            f"{fmt(sps.get('bare'))} | {ratio(ours, sps.get('bare'))} | {fmt(gx)} | "
             f"{'—' if gx is None else f'{ours / gx:.2f}'} | {fmt(single)} | "
             f"{ours / single:.0f} | {fmt(vec)} | "
             f"{'—' if vec is None else f'{ours / vec:.2f}'} |"
