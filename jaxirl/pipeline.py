@@ -29,7 +29,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from envs.episodes import evaluate_policy
 from envs.gymnasium_adapter import as_numpy_policy
-from jaxirl import config, demos, experts, ppo
+from jaxirl import config, demos, distributed, experts, ppo
 from jaxirl.evaluation import reward_agreement
 from jaxirl.families import POLY
 from jaxirl.families.base import RewardFamily
@@ -154,7 +154,8 @@ def index(tree: Any, i: int) -> Any:
 
 def _sharding():
     """``(NamedSharding over the configuration axis, replicated)``, or Nones on one
-    device."""
+    device. Over every device of every process: after ``jax.distributed.initialize``,
+    ``jax.devices()`` lists them all (``jaxirl.distributed``)."""
     devices = jax.devices()
     if len(devices) < 2:
         return None, None
@@ -198,7 +199,8 @@ def run_epochs(
     Args:
       step: the pure, unbatched ``irl_step(state, expert_obs) -> (state, metrics)``.
       states: ``IRLState`` stacked over configurations (leading axis N).
-      expert_obs: ``[n, d]`` expert states (shared by all configurations).
+      expert_obs: ``[n, d]`` expert states (shared by all configurations), or
+        whatever pytree ``step`` takes (``jaxirl.adversarial.ExpertData``).
       epochs: epochs to run from the states' current epoch.
       chunk_size: configurations per call (None: all at once). Rounded up to a multiple
         of the device count; the last chunk is padded with copies of the last
@@ -217,12 +219,12 @@ def run_epochs(
     chunk = -(-min(chunk_size or n, n) // n_dev) * n_dev  # a multiple of the devices
     n_pad = -(-n // chunk) * chunk
     shard, replicated = _sharding()
-    expert = jnp.asarray(expert_obs)
+    expert = jax.tree.map(jnp.asarray, expert_obs)  # an array, or a pytree of them
     if replicated is not None:
-        expert = jax.device_put(expert, replicated)
+        expert = distributed.put(expert, replicated)
     chunks = [states] if n_pad == n == chunk else list(split(states, chunk, n_pad))
     if shard is not None:
-        chunks = [jax.device_put(c, shard) for c in chunks]
+        chunks = [distributed.put(c, shard) for c in chunks]
     fn = chunk_step(step, chunk)
 
     def current():
@@ -234,7 +236,8 @@ def run_epochs(
         for j, c in enumerate(chunks):
             chunks[j], m = fn(c, expert)
             ms.append(m)
-        history.append(jax.tree.map(lambda *x: np.concatenate(x)[:n], *jax.device_get(ms)))
+        history.append(jax.tree.map(lambda *x: np.concatenate(x)[:n],
+                                    *distributed.fetch(ms)))
         for cb in callbacks:
             cb(epoch, history[-1], current)
     metrics = jax.tree.map(lambda *x: np.stack(x), *history) if history else {}
@@ -288,22 +291,30 @@ def evaluate_policies(machine: Machine, ppo_states, episodes: int, role: str) ->
     """Returns ``[N, episodes]`` of stacked greedy policies in the gymnasium original.
 
     One compiled policy for all; episodes seeded by ``eval_seed(role)``, so a
-    configuration's return compares with a single run's.
+    configuration's return compares with a single run's. With several processes each
+    plays the policies it owns (``jaxirl.distributed.owned_rows``), and every process
+    gets all returns.
     """
     static = machine.static
     fn = jax.jit(ppo.make_policy(static.env_name, static.ppo, True))
     # Sliced on the host (no per-leaf compiles), then put on the device once per policy,
     # not with every call of the episode loop.
-    params, obs_norm = jax.device_get((ppo_states.params, ppo_states.obs_norm))
-    n = int(jax.tree.leaves(params)[0].shape[0])
-    return np.stack([
+    n = int(jax.tree.leaves(ppo_states.params)[0].shape[0])
+    rows = distributed.owned_rows(ppo_states.params)
+    params, obs_norm = distributed.rows_on_host(
+        (ppo_states.params, ppo_states.obs_norm), rows
+    )
+    returns = [
         evaluate_policy(
             static.env_name,
             as_numpy_policy(fn, ppo.PolicyParams(index(params, i), index(obs_norm, i))),
             episodes, seed=eval_seed(role),
         )
-        for i in range(n)
-    ])
+        for i in range(len(rows))
+    ]
+    return distributed.gather_rows(
+        rows, np.stack(returns) if returns else np.zeros((0, episodes)), n
+    )
 
 
 def random_policy_returns(cfg: RunConfig, episodes: int) -> np.ndarray:
@@ -322,13 +333,15 @@ def normalised(score: float | None, random: float, expert: float | None) -> floa
 
 
 def agreements(cfg: RunConfig, rewards, data: RunData) -> list[dict]:
-    """``reward_agreement`` (correlations, EPIC) of each stacked reward."""
+    """``reward_agreement`` (correlations, EPIC) of each stacked reward (with several
+    processes, each computes those of the rows it owns; all get every row's)."""
     n = int(jax.tree.leaves(rewards)[0].shape[0])
-    return [
-        reward_agreement(cfg.env, index(rewards, i), data.expert_obs, data.transitions,
-                         seed=cfg.seed)
-        for i in range(n)
-    ]
+    rows = distributed.owned_rows(rewards)
+    return distributed.gather_list(rows, [
+        reward_agreement(cfg.env, index(rewards, int(i)), data.expert_obs,
+                         data.transitions, seed=cfg.seed)
+        for i in rows
+    ], n)
 
 
 # ---------------------------------------------------------------------- baseline
@@ -348,7 +361,7 @@ def run_baseline(cfg: RunConfig, data: RunData, seeds: Sequence[int]) -> Baselin
     hp = run_hparams(cfg, False)
     states = stack([machine.irl.init(run_keys(s).irl, poly, hp) for s in seeds])
     final, metrics = run_epochs(machine.irl.step, states, data.expert_obs, cfg.epochs)
-    rewards = jax.device_get(final.reward_params)
+    rewards = distributed.fetch(final.reward_params)
     fresh = train_fresh(machine, cfg, rewards, seeds, data.expert_obs)
     returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
     return BaselineResult(metrics, rewards, returns, agreements(cfg, rewards, data))

@@ -23,6 +23,9 @@ from jaxirl.errors import UserError
 from jaxirl.types import PRNGKey
 
 DEFAULT_ENV = "CartPole-v1"
+# Default epochs of a method as a multiple of the environment's: the adversarial
+# methods' discriminator needs the policy to keep training (see jaxirl.methods).
+METHOD_EPOCH_SCALE = {"gail": 2, "airl": 2}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +61,7 @@ class RunConfig:
     baseline: bool = True
     out: str | None = None
     cache_dir: str | None = None
+    method: str = "rbf"  # rbf | poly | gail | airl | bc (jaxirl.methods)
 
     @property
     def spec(self) -> envs.EnvSpec:
@@ -71,14 +75,15 @@ class RunConfig:
             "expert_steps": min(d.demo_steps, self.spec.time_limit),
             "k_candidates": d.k_candidates,
             "bandit_trials": d.bandit_trials,
-            "epochs": d.epochs,
+            "epochs": d.epochs * METHOD_EPOCH_SCALE.get(self.method, 1),
             "ppo_updates": d.ppo_updates,
         }
         cfg = dataclasses.replace(
             self, **{k: v for k, v in fill.items() if getattr(self, k) is None}
         )
         if cfg.out is None:
-            name = f"{cfg.spec.slug}-{cfg.width_method}-s{cfg.seed}"
+            tag = cfg.width_method if cfg.method == "rbf" else cfg.method
+            name = f"{cfg.spec.slug}-{tag}-s{cfg.seed}"
             cfg = dataclasses.replace(cfg, out=os.path.join("runs", name))
         if cfg.cache_dir is None:
             cfg = dataclasses.replace(cfg, cache_dir=envs.cache_root())

@@ -17,7 +17,7 @@ from typing import Any
 import jax
 from tqdm.auto import tqdm
 
-from jaxirl import bandit, checkpoint, outputs, pipeline, widths
+from jaxirl import bandit, checkpoint, distributed, outputs, pipeline, widths
 from jaxirl.errors import UserError
 from jaxirl.evaluation import summarise_returns
 from jaxirl.families import RBF
@@ -53,8 +53,10 @@ def _progress(total, initial, desc, enabled):
                disable=not enabled, dynamic_ncols=True)
 
     def update(epoch, metrics, get_states):
-        bar.set_postfix(gap=f"{float(metrics['gap'][0]):.4f}",
-                        ret=f"{float(metrics['rollout_return'][0]):.1f}")
+        post = {"ret": f"{float(metrics['rollout_return'][0]):.1f}"}
+        if "gap" in metrics:  # the feature-matching methods' (jaxirl.methods)
+            post = {"gap": f"{float(metrics['gap'][0]):.4f}", **post}
+        bar.set_postfix(**post)
         bar.update(1)
 
     return bar, update
@@ -84,8 +86,12 @@ def _train_irl(cfg, machine, state, expert_obs, progress, log):
     return final, history
 
 
-def _evaluate(cfg, machine, final, data) -> dict[str, Any]:
-    """Every policy's true return: IRL policy, fresh policy, controls."""
+def _evaluate(cfg, machine, final, data, control_rewards=None) -> dict[str, Any]:
+    """Every policy's true return: IRL policy, fresh policy, controls.
+
+    ``control_rewards(learned, key) -> (constant, random)`` makes the controls'
+    rewards (default ``pipeline.control_rewards``, for linear families)."""
+    control_rewards = control_rewards or pipeline.control_rewards
     meta = data.demos.metadata
     ev = lambda st, role: summarise_returns(  # noqa: E731
         pipeline.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)
@@ -100,7 +106,7 @@ def _evaluate(cfg, machine, final, data) -> dict[str, Any]:
     }
     if cfg.controls:
         keys = run_keys(cfg.seed)
-        const, rand = pipeline.control_rewards(index(rewards, 0), keys.random_weights)
+        const, rand = control_rewards(index(rewards, 0), keys.random_weights)
         for name, params in (("constant_control", const), ("random_control", rand)):
             st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
                                       data.expert_obs, keys=[keys.control])
@@ -134,8 +140,13 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     """Runs (or resumes) one IRL run in ``cfg.out``; returns its table row.
 
     Nothing is created on a bad input (``UserError`` and the data errors are raised
-    before the run directory exists).
+    before the run directory exists). ``cfg.method`` other than ``"rbf"`` (the
+    polynomial family, GAIL, AIRL, BC) runs ``jaxirl.methods.run``.
     """
+    if cfg.method != "rbf":
+        from jaxirl import methods  # imports this module
+
+        return methods.run(cfg, resume=resume, progress=progress, log=log)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     data = pipeline.load_data(cfg, log)
@@ -172,7 +183,8 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     )
     timings["plots_s"] = time.perf_counter() - t1
     row = {
-        "env": cfg.spec.name, "features": "rbf", "width_method": cfg.width_method, "k": k,
+        "env": cfg.spec.name, "method": "rbf",
+        "features": "rbf", "width_method": cfg.width_method, "k": k,
         "k_source": k_source, "silhouette": silhouette,
         "final_gap": float(history[-1]["gap"]), "returns": returns,
         "normalised": _normalised(returns), **agreement,
@@ -227,26 +239,36 @@ def _rows(cfg, confs, sil, metrics, returns, agree):
 
 
 def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
-    """Runs a sweep and writes its directory; returns the rows and Table I summary."""
+    """Runs a sweep and writes its directory; returns the rows and Table I summary.
+
+    With several processes (``jaxirl.distributed``), every process calls this with the
+    same ``cfg`` and gets the same result; the configurations are trained and
+    evaluated where their devices are, and only process 0 shows progress and writes
+    the directory.
+    """
     t0 = time.perf_counter()
     rc = cfg.run
-    data = pipeline.load_data(rc, log)
+    data = distributed.process_0_first(lambda: pipeline.load_data(rc, log))
     validate(rc, data.expert_obs, ks=cfg.ks, methods=cfg.width_methods)
     if cfg.seeds < 1:
         raise UserError("--seeds must be >= 1")
-    os.makedirs(cfg.out, exist_ok=True)
+    distributed.assert_same(data.expert_obs, "demonstrations")
+    main = distributed.is_main()
+    if main:
+        os.makedirs(cfg.out, exist_ok=True)
     bres = bandit.select_k(data.expert_obs, cfg.ks, rc.bandit_trials, rc.seed)
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, RBF)
     confs = configurations(cfg)
-    bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
+    bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}",
+               disable=not (progress and main))
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
         machine.irl.step, _init_states(cfg, machine, data.expert_obs), data.expert_obs,
         rc.epochs, cfg.chunk_size, [tick],
     )
     t_irl = time.perf_counter() - t0
-    rewards = jax.device_get(final.reward_params)
+    rewards = distributed.fetch(final.reward_params)
     fresh = pipeline.train_fresh(machine, rc, rewards, [s for *_, s in confs],
                                  data.expert_obs, cfg.chunk_size, callbacks=[tick])
     bar.close()
@@ -271,15 +293,16 @@ def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
         "final_gap": ref_row["gap_mean"], "method": ref_method,
         "expert_return": data.demos.metadata.get("expert_mean_return"),
         "bandit": bres.to_dict(), "configurations": len(confs),
-        "devices": len(jax.devices()), "wall_s": round(time.perf_counter() - t0, 1),
-        "irl_wall_s": round(t_irl, 1),
+        "devices": len(jax.devices()), "processes": jax.process_count(),
+        "wall_s": round(time.perf_counter() - t0, 1), "irl_wall_s": round(t_irl, 1),
     }
     md = outputs.format_markdown(rows, rc, cfg.seeds)
-    outputs.write_sweep(cfg.out, rows, table_i, metrics, curves, md, {
-        "run": rc.to_dict(), "ks": list(cfg.ks), "width_methods": list(cfg.width_methods),
-        "seeds": cfg.seeds, "chunk_size": cfg.chunk_size,
-        "configurations": [list(c) for c in confs],
-    })
+    if main:  # process 0 alone writes
+        outputs.write_sweep(cfg.out, rows, table_i, metrics, curves, md, {
+            "run": rc.to_dict(), "ks": list(cfg.ks),
+            "width_methods": list(cfg.width_methods), "seeds": cfg.seeds,
+            "chunk_size": cfg.chunk_size, "configurations": [list(c) for c in confs],
+        })
     return {"rows": rows, "table_i": table_i, "metrics": metrics, "markdown": md}
 
 

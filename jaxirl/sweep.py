@@ -11,6 +11,11 @@ devices when there are several, in equal chunks of ``--chunk-size`` to bound mem
 The polynomial baseline runs alongside (vmapped over seeds). Then a fresh policy is
 trained on each final reward (the same compiled step, frozen) and evaluated in the
 original environment.
+
+Over several processes or hosts (``jaxirl.distributed``): ``--coordinator HOST:PORT
+--num-processes N --process-id I`` in each, ``--distributed auto`` under SLURM's srun
+(or Open MPI), or ``--local-processes N`` to launch N on this machine. Process 0
+prints and writes the results, the same numbers as one process.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import os
 import sys
 
 import envs
-from jaxirl import widths
+from jaxirl import distributed, widths
 from jaxirl.errors import DefaultsHelpFormatter, UserError
 from jaxirl.run_config import RunConfig
 from jaxirl.runs import SweepConfig, sweep
@@ -59,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     a("--no-compile-cache", dest="compile_cache", action="store_false",
       help="do not reuse or keep compiled programs (the persistent compilation "
       "cache under $JAXIRL_CACHE/xla is on by default)")
+    distributed.add_arguments(p)
     return p
 
 
@@ -91,11 +97,21 @@ def main(argv=None) -> int:
     if not args.compile_cache:
         envs.disable_compile_cache()
     try:
+        launch = distributed.launch_from_args(args)
+        if launch.mode == "local":  # the children run the sweep; this one waits
+            config_from_args(args)  # a bad argument: one error here, not N there
+            return distributed.launch_local(
+                launch.local_processes, "jaxirl.sweep",
+                sys.argv[1:] if argv is None else argv,
+            )
+        distributed.initialize(launch)  # before any JAX computation
         cfg = config_from_args(args)
         res = sweep(cfg, progress=not args.quiet)
     except (UserError, OSError) as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if not distributed.is_main():
+        return 0
     print(res["markdown"])
     t = res["table_i"]
     print(f"Table I: best K {t['best_k']} (bandit), silhouette {t['silhouette']:.4f}, "

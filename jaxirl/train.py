@@ -4,7 +4,9 @@ A thin front end: arguments -> ``RunConfig`` -> ``jaxirl.runs.run`` (the pipelin
 order: demonstrations, K by the UCB1 bandit, the RBF reward's initialisation, the IRL
 epochs with a checkpoint after each, fresh policies on the final reward and on the
 controls, the polynomial baseline, evaluation in the gymnasium originals) -> the
-summary. The run directory's files are listed in ``jaxirl.outputs``.
+summary. The run directory's files are listed in ``jaxirl.outputs``. ``--method``
+other than ``rbf`` runs the polynomial family, GAIL, AIRL or BC through the same loop
+and evaluation (``jaxirl.methods``).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import os
 import sys
 
 import envs
-from jaxirl import outputs, runs
+from jaxirl import methods, runs
+from jaxirl.methods import METHODS
 from jaxirl.errors import DefaultsHelpFormatter, UserError
 from jaxirl.run_config import DEFAULT_ENV, RunConfig
 
@@ -34,6 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     a = p.add_argument
     a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}")
+    a("--method", default="rbf", choices=METHODS,
+      help="rbf: adaptive-RBF feature matching (the method); poly: the polynomial "
+      "baseline as the main method; gail, airl: adversarial imitation (AIRL's reward "
+      "g(s) trains a fresh policy; GAIL is scored by its own policy); bc: behavioural "
+      "cloning (see jaxirl.methods). The K, width and reward-step options are rbf's "
+      "(--lr, --l2 also poly's); default epochs for gail/airl: twice the env's")
     a("--demos", help="demonstrations file (.npz, see jaxirl.demos); default: a cached "
       "expert's, made on first use")
     a("--demonstrator", default="ppo", choices=("ppo", "scripted"),
@@ -72,7 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
       help="skip the constant- and random-reward controls (run by default)")
     a("--no-baseline", dest="baseline", action="store_false",
       help="skip the polynomial-feature baseline (run by default)")
-    a("--out", help="run directory (default runs/<env>-<width-method>-s<seed>)")
+    a("--out", help="run directory (default runs/<env>-<width-method>-s<seed>, or "
+      "runs/<env>-<method>-s<seed> for a method other than rbf)")
     a("--cache-dir", help="expert/demonstration cache (default $JAXIRL_CACHE or "
       "~/.cache/jaxirl)")
     a("--resume", metavar="RUN_DIR", help="continue an interrupted run from its "
@@ -136,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, OSError) as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(outputs.format_summary(row))
+    print(methods.format_summary(row))
     print(f"\nrun directory: {cfg.out}  ({row['timings_s']['total_s']:.0f} s)")
     return 0
 

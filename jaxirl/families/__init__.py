@@ -1,15 +1,17 @@
-"""Reward families: the interface (``base.RewardFamily``), the built-in RBF and
-polynomial families, and the lookup from a name or a parameter pytree to its family."""
+"""Reward families: the interface (``base.RewardFamily``), the built-in RBF,
+polynomial and MLP (AIRL's state reward) families, and the lookup from a name or a
+parameter pytree to its family."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from jaxirl.families.base import RewardFamily
+from jaxirl.families.mlp import MLP_REWARD, MLPParams
 from jaxirl.families.poly import POLY, PolyParams
 from jaxirl.families.rbf import RBF, RBFParams
 
-_FAMILIES: dict[str, RewardFamily] = {f.name: f for f in (RBF, POLY)}
+_FAMILIES: dict[str, RewardFamily] = {f.name: f for f in (RBF, POLY, MLP_REWARD)}
 
 
 def register_family(family: RewardFamily) -> RewardFamily:
@@ -38,6 +40,8 @@ def family_of(params: Any) -> RewardFamily:
 
 
 __all__ = [
+    "MLP_REWARD",
+    "MLPParams",
     "POLY",
     "RBF",
     "PolyParams",

@@ -1,0 +1,126 @@
+"""The standard methods side by side: rbf, poly, GAIL, AIRL and BC in one harness.
+
+    python benchmarks/methods.py [--envs seals/CartPole-v0,Pendulum-v1] [--seeds 3]
+                                 [--methods rbf,poly,gail,airl,bc] [--episodes 100]
+                                 [--json results.json]
+
+Each (environment, method, seed) is one ``python -m jaxirl.train --method M --seed S``
+run, in this process (``jaxirl.methods.run``, a temporary run directory, the controls
+and the polynomial baseline off): the cached expert of that seed and its
+demonstrations, the method's default epochs, and the true return of the policy the
+method is scored by (``methods.SCORED_POLICY``: the fresh PPO policy on the learned
+reward for rbf, poly and AIRL, GAIL's own policy, the BC policy) over ``--episodes``
+gymnasium episodes. Normalised return: ``(score - random) / (expert - random)``
+(``pipeline.normalised``) with that seed's expert (its demonstrations' mean return) and
+uniform random actions. The table gives, per method, the mean ± std over seeds of the
+raw and normalised returns, the worst seed's normalised return, and the wall time
+(all seeds together, and per seed; the first seed pays the compilations, the
+persistent compilation cache is off so every run of the benchmark compiles alike).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxirl import methods, pipeline  # noqa: E402
+from jaxirl.run_config import RunConfig  # noqa: E402
+
+
+def run_one(env: str, method: str, seed: int, episodes: int, root: str) -> dict:
+    cfg = RunConfig(env=env, method=method, seed=seed, eval_episodes=episodes,
+                    controls=False, baseline=False,
+                    out=os.path.join(root, f"{env.replace('/', '-')}-{method}-s{seed}"))
+    cfg = cfg.resolved()
+    t0 = time.perf_counter()
+    row = methods.run(cfg, progress=False, log=lambda *_: None)
+    wall = time.perf_counter() - t0
+    r = row["returns"]
+    key = methods.SCORED_POLICY[method]
+    score, rand, expert = r[key]["mean"], r["random_policy"]["mean"], r["expert"]["mean"]
+    return {"env": env, "method": method, "seed": seed, "score": score,
+            "expert": expert, "random": rand,
+            "normalised": pipeline.normalised(score, rand, expert), "wall_s": wall,
+            "epochs": cfg.epochs, "ppo_updates": cfg.ppo_updates,
+            "epic": row.get("epic"), "corr_expert": row.get("corr_expert")}
+
+
+def _ms(x) -> str:
+    x = [v for v in x if v is not None]
+    return "—" if not x else f"{np.mean(x):.3f} ± {np.std(x):.3f}"
+
+
+def table(results: list[dict]) -> str:
+    lines = [
+        "| env | method | scored policy | return (mean ± std) | expert | random | "
+        "normalised | worst seed | EPIC | wall s (all seeds) | s per seed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for env in dict.fromkeys(r["env"] for r in results):
+        for method in dict.fromkeys(r["method"] for r in results):
+            rs = [r for r in results if r["env"] == env and r["method"] == method]
+            if not rs:
+                continue
+            sc = [r["score"] for r in rs]
+            norm = [r["normalised"] for r in rs if r["normalised"] is not None]
+            walls = [r["wall_s"] for r in rs]
+            epic = [r["epic"] for r in rs if r["epic"] is not None]
+            cells = [
+                env, method, methods.SCORED_POLICY[method],
+                f"{np.mean(sc):.1f} ± {np.std(sc):.1f}",
+                f"{np.mean([r['expert'] for r in rs]):.1f}",
+                f"{np.mean([r['random'] for r in rs]):.1f}",
+                _ms(norm), f"{min(norm):.3f}" if norm else "—",
+                f"{np.mean(epic):.3f}" if epic else "—",
+                f"{sum(walls):.0f}", " / ".join(f"{w:.0f}" for w in walls),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--envs", default="seals/CartPole-v0,Pendulum-v1")
+    p.add_argument("--methods", default=",".join(methods.METHODS))
+    p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
+    p.add_argument("--episodes", type=int, default=100, help="gymnasium episodes")
+    p.add_argument("--json", help="also write the per-seed results here")
+    args = p.parse_args(argv)
+    envs_ = [e.strip() for e in args.envs.split(",") if e.strip()]
+    ms = [m.strip() for m in args.methods.split(",") if m.strip()]
+    for m in ms:
+        if m not in methods.METHODS:
+            p.error(f"unknown method {m!r}; valid: {', '.join(methods.METHODS)}")
+    print(f"jax {jax.__version__}, {jax.devices()[0].platform} x{len(jax.devices())}, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores")
+    results = []
+    with tempfile.TemporaryDirectory() as root:
+        for env in envs_:
+            for m in ms:
+                for seed in range(args.seeds):
+                    r = run_one(env, m, seed, args.episodes, root)
+                    results.append(r)
+                    print(f"{env} {m} seed {seed}: {r['score']:.1f} (normalised "
+                          f"{r['normalised']:.3f}, {r['epochs']} epochs x "
+                          f"{r['ppo_updates']} updates) {r['wall_s']:.0f} s", flush=True)
+    print()
+    print(table(results))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

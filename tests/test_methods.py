@@ -1,0 +1,229 @@
+"""The standard methods in the harness: one tiny epoch of each under jit and vmap, the
+gradient penalty and AIRL's discriminator on hand-computed cases, the CLI's runs, and
+(slow) GAIL reaching the expert on seals/CartPole-v0."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxirl
+from jaxirl import adversarial, bc, config, demos, irl, methods, ppo, train, widths
+from jaxirl.families import POLY, RBF
+from jaxirl.families import mlp as mlp_family
+from jaxirl.pipeline import RunData, index, stack
+from jaxirl.run_config import RunConfig
+
+ENV = "CartPole-v1"
+
+
+def _static(env=ENV):
+    tiny = ppo.default_config(env, warm_start=True, num_envs=4, num_steps=16,
+                              num_updates=2, num_minibatches=2, normalize_reward=True)
+    return config.StaticConfig(env_name=env, ppo=tiny, rollout_envs=4, rollout_steps=20)
+
+
+@pytest.fixture(scope="module")
+def run_data(demo_file):
+    d = demos.load_demos(demo_file, env_name=ENV)
+    idx = demos.transition_obs_index(d)
+    transitions = (d.observations[idx], d.actions, d.observations[idx + 1])
+    return RunData(d, demos.expert_states(d).astype(np.float32), transitions)
+
+
+def _method(name, run_data, env=ENV):
+    """``(step, init(seed) -> state, expert)`` of a method on the tiny config."""
+    static = _static(env)
+    obs = run_data.expert_obs
+    expert = adversarial.expert_data(run_data)
+    if name in ("rbf", "poly"):
+        m = irl.make_irl(static, RBF if name == "rbf" else POLY)
+        params = (widths.init_rbf(obs, 2, "learned", seed=0) if name == "rbf"
+                  else widths.init_poly(obs))
+        hp = config.make_hparams(lr=1.0, learn_widths=name == "rbf")
+        return m.step, lambda s: m.init(jax.random.key(s), params, hp), jnp.asarray(obs)
+    if name in adversarial.KINDS:
+        m = adversarial.make_adversarial(
+            static, adversarial.AdversarialConfig(name, disc_steps=2, disc_batch=32)
+        )
+        params = m.init_params(jax.random.key(7), expert)
+        hp = adversarial.make_adversarial_hparams(name)
+        return m.step, lambda s: m.init(jax.random.key(s), params, hp), expert
+    m = bc.make_bc(static, bc.BCConfig(steps_per_epoch=20, batch_size=16))
+    return m.step, lambda s: m.init(jax.random.key(s), expert, bc.make_bc_hparams()), expert
+
+
+def _finite(metrics):
+    return all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(metrics))
+
+
+@pytest.mark.parametrize("name", methods.METHODS)
+def test_each_method_runs_a_tiny_epoch_under_jit_and_vmap(name, run_data):
+    step, init, expert = _method(name, run_data)
+    single, m1 = jax.jit(step)(init(0), expert)
+    assert int(single.epoch) == 1 and _finite(m1)
+    assert np.isfinite(float(m1["rollout_return"]))
+    stacked, m2 = jax.jit(jax.vmap(step, (0, None)))(stack([init(0), init(1)]), expert)
+    assert np.asarray(stacked.epoch).tolist() == [1, 1] and _finite(m2)
+    # Row 0 of the vmapped step is the single run with the same seed; the seeds differ.
+    # (Reassociated float sums under vmap: equal to float32 noise, not bit for bit.)
+    key = "loss" if "loss" in m1 else "disc_loss"
+    np.testing.assert_allclose(m2[key][0], m1[key], rtol=1e-3, atol=1e-4)
+    p1 = jax.tree.leaves(index(stacked, 0).ppo_state.params)
+    p2 = jax.tree.leaves(index(stacked, 1).ppo_state.params)
+    assert any(not np.allclose(a, b) for a, b in zip(p1, p2))
+
+
+@pytest.mark.parametrize("name", ["gail", "airl", "bc"])
+def test_continuous_actions(name):
+    # Pendulum: GAIL standardises the torque, AIRL and BC use the Gaussian log pi.
+    from envs.episodes import run_episodes
+    from envs.pendulum import SPEC
+
+    eps = run_episodes("Pendulum-v1", SPEC.scripted_policy, 2, seed=0, max_steps=40)
+    d = demos.from_episodes(eps, {"environment": "Pendulum-v1", "seed": 0})
+    idx = demos.transition_obs_index(d)
+    data = RunData(d, demos.expert_states(d).astype(np.float32),
+                   (d.observations[idx], d.actions, d.observations[idx + 1]))
+    step, init, expert = _method(name, data, "Pendulum-v1")
+    assert expert.actions.shape == (80, 1) and expert.actions.dtype == np.float32
+    state, metrics = jax.jit(step)(init(0), expert)
+    assert _finite(metrics) and int(state.epoch) == 1
+
+
+# ----------------------------------------------------------- hand-computed cases
+def test_gradient_penalty_on_hand_computed_cases():
+    # Linear D(x) = w.x: the gradient is w everywhere, so the penalty is
+    # (||w|| - t)^2 = (5 - 0.4)^2 = 21.16 for w = (3, 4), whatever the interpolates.
+    w = jnp.array([3.0, 4.0])
+    xe = jnp.array([[1.0, 2.0], [0.0, -1.0]])
+    xp = jnp.array([[-3.0, 0.5], [2.0, 2.0]])
+    alpha = jnp.array([0.3, 0.9])
+    gp = adversarial.gradient_penalty(lambda x: w @ x, xe, xp, alpha, 0.4)
+    np.testing.assert_allclose(gp, 21.16, rtol=1e-5)
+    # D(x) = ||x||^2 / 2: the gradient is x_hat itself. Pairs (e, p, alpha):
+    # ((2, 0), (0, 0), 0.5) -> x_hat (1, 0), norm 1 -> (1 - 0.4)^2 = 0.36;
+    # ((0, 3), (0, -1), 0.25) -> x_hat 0.25 (0, 3) + 0.75 (0, -1) = (0, 0),
+    # norm ~0 -> 0.16. Mean 0.26.
+    xe = jnp.array([[2.0, 0.0], [0.0, 3.0]])
+    xp = jnp.array([[0.0, 0.0], [0.0, -1.0]])
+    gp = adversarial.gradient_penalty(lambda x: 0.5 * x @ x, xe, xp,
+                                      jnp.array([0.5, 0.25]), 0.4)
+    np.testing.assert_allclose(gp, 0.26, atol=1e-5)
+
+
+def test_airl_discriminator_and_reward_on_hand_computed_cases():
+    # g(s) = 1, h(s) = 0.5, h(s') = 2, gamma = 0.9, pi(a|s) = 0.25:
+    # f = 1 + 0.9 * 2 - 0.5 = 2.3; D = e^2.3 / (e^2.3 + 0.25) = 0.97549...;
+    # reward log D - log(1 - D) = f - log pi = 2.3 + log 4 = 3.68629.
+    # Terminated: no h(s') term, f = 0.5, reward 0.5 + log 4 = 1.88629.
+    g, h, h2 = jnp.array([1.0, 1.0]), jnp.array([0.5, 0.5]), jnp.array([2.0, 2.0])
+    done, logp = jnp.array([0.0, 1.0]), jnp.log(jnp.array([0.25, 0.25]))
+    logits = adversarial.airl_logits(g, h, h2, done, logp, 0.9)
+    np.testing.assert_allclose(logits, [2.3 + np.log(4.0), 0.5 + np.log(4.0)],
+                               rtol=1e-6)
+    d = jax.nn.sigmoid(logits)
+    np.testing.assert_allclose(d[0], np.exp(2.3) / (np.exp(2.3) + 0.25), rtol=1e-6)
+    np.testing.assert_allclose(jnp.log(d) - jnp.log1p(-d), logits, rtol=1e-5)
+
+
+def test_airl_policy_reward_is_f_minus_log_pi_and_g_is_a_state_reward(run_data):
+    static = _static()
+    m = adversarial.make_adversarial(static, adversarial.AdversarialConfig("airl"))
+    expert = adversarial.expert_data(run_data)
+    params = m.init_params(jax.random.key(0), expert)
+    b = adversarial._Batch(jnp.asarray(expert.obs[:5]), jnp.asarray(expert.actions[:5]),
+                           jnp.asarray(expert.next_obs[:5]),
+                           jnp.asarray(expert.terminated[:5]), jnp.full((5,), -0.3))
+    g_s, h_s, h_next = adversarial.airl_terms(params, b.obs, b.next_obs)
+    gamma = static.ppo.gamma
+    np.testing.assert_allclose(m.policy_reward(params, b),
+                               g_s + gamma * (1 - b.terminated) * h_next - h_s + 0.3,
+                               rtol=1e-5, atol=1e-6)
+    # g is the MLP family's reward of raw states: jaxirl.reward dispatches to it.
+    np.testing.assert_allclose(jaxirl.reward(adversarial.recovered_reward(params), b.obs),
+                               g_s, rtol=1e-6)
+
+
+def test_gail_reward_forms(run_data):
+    # softplus(logit) = -log(1 - D); "logit" = log D - log(1 - D).
+    static = _static()
+    expert = adversarial.expert_data(run_data)
+    rs = {}
+    for form in adversarial.GAIL_REWARDS:
+        m = adversarial.make_adversarial(
+            static, adversarial.AdversarialConfig("gail", gail_reward=form))
+        params = m.init_params(jax.random.key(0), expert)
+        b = adversarial._Batch(jnp.asarray(expert.obs[:8]),
+                               jnp.asarray(expert.actions[:8]), None, None, None)
+        rs[form] = m.policy_reward(params, b)
+    d = jax.nn.sigmoid(rs["logit"])
+    np.testing.assert_allclose(rs["softplus"], -jnp.log1p(-d), rtol=1e-5)
+
+
+def test_mlp_family_saves_loads_and_controls(tmp_path, run_data):
+    from jaxirl import checkpoint
+    from jaxirl.features import fit_standardiser
+
+    std = fit_standardiser(run_data.expert_obs)
+    p = mlp_family.init_params(jax.random.key(0), std, (8, 8))
+    checkpoint.save_reward(tmp_path, p)
+    f = jaxirl.load_reward(tmp_path)
+    x = run_data.expert_obs[:6]
+    np.testing.assert_allclose(f(x), jaxirl.reward(p, x), rtol=1e-6)
+    const, rand = mlp_family.control_rewards(p, jax.random.key(1))
+    np.testing.assert_allclose(jaxirl.reward(const, x), 1.0)
+    assert not np.allclose(jaxirl.reward(rand, x), jaxirl.reward(p, x))
+
+
+# ----------------------------------------------------------------------- the CLI
+TINY = ["--epochs", "1", "--ppo-updates", "2", "--eval-episodes", "2", "--quiet"]
+
+
+@pytest.mark.parametrize("method", ["gail", "airl", "bc"])
+def test_cli_method_writes_the_run_directory(method, demo_file, tmp_path, capsys):
+    out = tmp_path / method
+    extra = [] if method == "airl" else ["--no-controls"]
+    assert train.main(["--demos", demo_file, "--method", method, "--out", str(out),
+                       *TINY, *extra]) == 0
+    row = json.load(open(out / "table_row.json"))
+    assert row["method"] == method and row["scored_policy"] in row["returns"]
+    assert json.load(open(out / "config.json"))["method"] == method
+    assert len(open(out / "metrics.jsonl").readlines()) == 1
+    assert (out / "checkpoint.msgpack").exists()
+    rand, expert = (row["returns"][k]["mean"] for k in ("random_policy", "expert"))
+    score = row["returns"][row["scored_policy"]]["mean"]
+    np.testing.assert_allclose(row["normalised"][row["scored_policy"]],
+                               (score - rand) / (expert - rand))
+    if method == "airl":  # g is saved, loads, and has the controls beside it
+        f = jaxirl.load_reward(out)
+        assert f(np.zeros((3, 4), np.float32)).shape == (3,)
+        assert {"constant_control", "random_control", "irl_policy"} <= set(row["returns"])
+    else:
+        assert not (out / "reward.msgpack").exists()
+    assert "scored:" in capsys.readouterr().out
+
+
+def test_default_method_is_rbf_and_out_dirs_name_the_method():
+    args = train.build_parser().parse_args([])
+    assert args.method == "rbf"
+    cfg = RunConfig(env="seals/CartPole-v0").resolved()
+    assert cfg.method == "rbf" and cfg.out.endswith("seals-CartPole-v0-learned-s0")
+    gail = RunConfig(env="seals/CartPole-v0", method="gail").resolved()
+    assert gail.out.endswith("seals-CartPole-v0-gail-s0") and gail.epochs == 2 * cfg.epochs
+    assert RunConfig.from_dict(gail.to_dict()) == gail
+
+
+# ------------------------------------------------------------------------- slow
+@pytest.mark.slow
+def test_gail_reaches_the_expert_on_seals_cartpole(tmp_path):
+    # The default GAIL run on seals/CartPole-v0 (the cached PPO expert's 10 x 500-step
+    # demonstrations, 10 epochs of 60 PPO updates): its policy clears 95% of the
+    # expert's return over 100 gymnasium episodes.
+    cfg = RunConfig(env="seals/CartPole-v0", method="gail",
+                    out=str(tmp_path / "gail")).resolved()
+    row = methods.run(cfg, progress=False)
+    r = row["returns"]
+    assert r["irl_policy"]["mean"] >= 0.95 * r["expert"]["mean"], r
