@@ -48,7 +48,8 @@ def run_one(env: str, method: str, seed: int, episodes: int, root: str) -> dict:
     wall = time.perf_counter() - t0
     r = row["returns"]
     key = methods.SCORED_POLICY[method]
-    score, rand, expert = r[key]["mean"], r["random_policy"]["mean"], r["expert"]["mean"]
+    score = r[key]["mean"]
+    rand, expert = r["random_policy"]["mean"], r["expert"]["mean"]
     return {"env": env, "method": method, "seed": seed, "score": score,
             "expert": expert, "random": rand,
             "normalised": pipeline.normalised(score, rand, expert), "wall_s": wall,
@@ -113,7 +114,8 @@ def main(argv=None) -> int:
                     results.append(r)
                     print(f"{env} {m} seed {seed}: {r['score']:.1f} (normalised "
                           f"{r['normalised']:.3f}, {r['epochs']} epochs x "
-                          f"{r['ppo_updates']} updates) {r['wall_s']:.0f} s", flush=True)
+                          f"{r['ppo_updates']} updates) {r['wall_s']:.0f} s",
+                          flush=True)
     print()
     print(table(results))
     if args.json:

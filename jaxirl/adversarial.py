@@ -33,9 +33,9 @@ tried. The policy's reward is
 logit). The discriminator is a function of the learner's current policy's state-action
 distribution, not a reward meant to transfer: GAIL is evaluated by its policy.
 
-AIRL (Fu et al. 2018): ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, ``f(s, s') = g(s) +
-gamma (1 - terminated) h(s') - h(s)``, so ``logit D = f - log pi(a|s)``; the policy's
-reward is ``log D - log(1 - D) = f - log pi``. ``g`` is state-only (a
+AIRL (Fu et al. 2018): ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, ``f(s, s') =
+g(s) + gamma (1 - terminated) h(s') - h(s)``, so ``logit D = f - log pi(a|s)``; the
+policy's reward is ``log D - log(1 - D) = f - log pi``. ``g`` is state-only (a
 ``jaxirl.families.mlp.MLPParams``), so it is a reward of the harness's kind: a fresh
 policy is trained on it and it is compared with the true reward like any learned one.
 
@@ -131,10 +131,12 @@ class AdversarialConfig:
         if self.kind not in KINDS:
             raise ValueError(f"AdversarialConfig.kind must be one of {KINDS}")
         if self.gail_reward not in GAIL_REWARDS:
-            raise ValueError(f"AdversarialConfig.gail_reward must be one of {GAIL_REWARDS}")
+            raise ValueError(
+                f"AdversarialConfig.gail_reward must be one of {GAIL_REWARDS}")
         if self.disc_steps < 1 or self.disc_batch < 1:
             raise ValueError("disc_steps and disc_batch must be >= 1")
-        object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
+        sizes = tuple(int(h) for h in self.hidden_sizes)
+        object.__setattr__(self, "hidden_sizes", sizes)
 
 
 class AdversarialHparams(NamedTuple):
@@ -345,12 +347,13 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
         if discrete:
             act = Standardiser(jnp.zeros((n_actions,)), jnp.ones((n_actions,)))
         else:
-            a = fit_standardiser(np.asarray(expert.actions).reshape(len(expert.obs), -1))
+            acts = np.asarray(expert.actions).reshape(len(expert.obs), -1)
+            a = fit_standardiser(acts)
             act = Standardiser(jnp.asarray(a.mean, jnp.float32),
                                jnp.asarray(a.std, jnp.float32))
         n_act = n_actions if discrete else act.mean.shape[-1]
-        return GAILParams(mlp.init_mlp(k1, std.mean.shape[-1] + n_act, adv.hidden_sizes),
-                          std, act)
+        net = mlp.init_mlp(k1, std.mean.shape[-1] + n_act, adv.hidden_sizes)
+        return GAILParams(net, std, act)
 
     def init(key: PRNGKey, params, hp: AdversarialHparams) -> AdversarialState:
         k_ppo, key = jax.random.split(key)
@@ -459,9 +462,9 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
         if pcfg.normalize_obs:
             obs_norm = ppo.update_stats(obs_norm, traj.obs)
         new_ps = ps._replace(
-            params=net_params, opt_state=ppo_opt, env_state=env_state, obs_norm=obs_norm,
-            return_norm=ret_stats, discounted_return=disc_ret, key=key,
-            update_step=ps.update_step + 1,
+            params=net_params, opt_state=ppo_opt, env_state=env_state,
+            obs_norm=obs_norm, return_norm=ret_stats, discounted_return=disc_ret,
+            key=key, update_step=ps.update_step + 1,
         )
         m = _metrics(pcfg, aux, traj, reward, ps.update_step)
         m.update(d_aux)

@@ -134,7 +134,8 @@ def make_bc(cfg: StaticConfig, bc: BCConfig = BCConfig()) -> BC:
     ppo_init, _ = ppo.make_ppo(cfg.env_name, pcfg)
     roll = ppo.make_rollout(cfg.env_name, pcfg, cfg.rollout_envs, cfg.rollout_steps)
     grad = jax.grad(
-        lambda p, *a: compute_bc_loss(network.apply, pcfg, discrete, p, *a), has_aux=True
+        lambda p, *a: compute_bc_loss(network.apply, pcfg, discrete, p, *a),
+        has_aux=True,
     )
 
     def init(key: PRNGKey, expert: ExpertData, hp: BCHparams) -> BCState:

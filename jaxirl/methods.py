@@ -1,4 +1,4 @@
-"""The field's standard methods in the harness: ``--method rbf | poly | gail | airl | bc``.
+"""The field's standard methods in one harness: ``--method rbf|poly|gail|airl|bc``.
 
 Every method is an epoch step of the same shape (``step(state, expert) -> (state,
 metrics)``, a NamedTuple state, jittable and vmappable over seeds) run by the same host
@@ -53,8 +53,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxirl import adversarial, bc, checkpoint, config, outputs, pipeline, plots, ppo
-from jaxirl import runs
+from jaxirl import (
+    adversarial,
+    bc,
+    checkpoint,
+    config,
+    outputs,
+    pipeline,
+    plots,
+    ppo,
+    runs,
+)
 from jaxirl.errors import UserError
 from jaxirl.evaluation import summarise_returns
 from jaxirl.families import MLP_REWARD, POLY
@@ -69,7 +78,8 @@ METHODS = ("rbf", "poly", "gail", "airl", "bc")
 REWARD_METHODS = ("rbf", "poly", "airl")
 # The policy whose return is the method's score (a key of the row's ``returns``).
 SCORED_POLICY = {"rbf": "learned_reward_policy", "poly": "learned_reward_policy",
-                 "airl": "learned_reward_policy", "gail": "irl_policy", "bc": "bc_policy"}
+                 "airl": "learned_reward_policy", "gail": "irl_policy",
+                 "bc": "bc_policy"}
 BC_STEPS = 3000
 
 _LABELS = {
@@ -102,7 +112,8 @@ def adversarial_ppo(cfg: RunConfig) -> dict:
     GAIL and AIRL tutorials use 0.95), and the learning rate annealed linearly to a
     tenth over the whole run (``epochs * ppo_updates`` updates), so the policy settles
     once the discriminator does."""
-    return dict(normalize_reward=True, gamma=min(ppo.default_config(cfg.env).gamma, 0.95),
+    gamma = min(ppo.default_config(cfg.env).gamma, 0.95)
+    return dict(normalize_reward=True, gamma=gamma,
                 anneal_lr=True, anneal_floor=0.1,
                 anneal_horizon=int(cfg.epochs) * int(cfg.ppo_updates))
 
@@ -173,7 +184,8 @@ def setup(cfg: RunConfig, data: pipeline.RunData) -> Setup:
     if cfg.method == "bc":
         m = bc_machine(cfg)
         return Setup(m, m.irl.init(key, expert, bc.make_bc_hparams()), expert)
-    raise UserError(f"unknown method {cfg.method!r}; valid methods: {', '.join(METHODS)}")
+    raise UserError(f"unknown method {cfg.method!r}; valid methods: "
+                    f"{', '.join(METHODS)}")
 
 
 # ------------------------------------------------------------------------ a run
@@ -189,7 +201,8 @@ def _validate(cfg: RunConfig) -> None:
 def _evaluate(cfg: RunConfig, s: Setup, final, data) -> tuple[dict, Any]:
     """``(returns, learned reward or None)`` of a method's final stacked state."""
     meta = data.demos.metadata
-    expert = {"mean": meta.get("expert_mean_return"), "std": meta.get("expert_std_return")}
+    expert = {"mean": meta.get("expert_mean_return"),
+              "std": meta.get("expert_std_return")}
     rand = summarise_returns(pipeline.random_policy_returns(cfg, cfg.eval_episodes))
     if cfg.method == "poly":
         returns = runs._evaluate(cfg, s.machine, final, data)

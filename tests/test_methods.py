@@ -52,7 +52,8 @@ def _method(name, run_data, env=ENV):
         hp = adversarial.make_adversarial_hparams(name)
         return m.step, lambda s: m.init(jax.random.key(s), params, hp), expert
     m = bc.make_bc(static, bc.BCConfig(steps_per_epoch=20, batch_size=16))
-    return m.step, lambda s: m.init(jax.random.key(s), expert, bc.make_bc_hparams()), expert
+    hp = bc.make_bc_hparams()
+    return m.step, lambda s: m.init(jax.random.key(s), expert, hp), expert
 
 
 def _finite(metrics):
@@ -73,7 +74,7 @@ def test_each_method_runs_a_tiny_epoch_under_jit_and_vmap(name, run_data):
     np.testing.assert_allclose(m2[key][0], m1[key], rtol=1e-3, atol=1e-4)
     p1 = jax.tree.leaves(index(stacked, 0).ppo_state.params)
     p2 = jax.tree.leaves(index(stacked, 1).ppo_state.params)
-    assert any(not np.allclose(a, b) for a, b in zip(p1, p2))
+    assert any(not np.allclose(a, b) for a, b in zip(p1, p2, strict=True))
 
 
 @pytest.mark.parametrize("name", ["gail", "airl", "bc"])
@@ -143,8 +144,8 @@ def test_airl_policy_reward_is_f_minus_log_pi_and_g_is_a_state_reward(run_data):
                                g_s + gamma * (1 - b.terminated) * h_next - h_s + 0.3,
                                rtol=1e-5, atol=1e-6)
     # g is the MLP family's reward of raw states: jaxirl.reward dispatches to it.
-    np.testing.assert_allclose(jaxirl.reward(adversarial.recovered_reward(params), b.obs),
-                               g_s, rtol=1e-6)
+    g = adversarial.recovered_reward(params)
+    np.testing.assert_allclose(jaxirl.reward(g, b.obs), g_s, rtol=1e-6)
 
 
 def test_gail_reward_forms(run_data):
@@ -200,10 +201,37 @@ def test_cli_method_writes_the_run_directory(method, demo_file, tmp_path, capsys
     if method == "airl":  # g is saved, loads, and has the controls beside it
         f = jaxirl.load_reward(out)
         assert f(np.zeros((3, 4), np.float32)).shape == (3,)
-        assert {"constant_control", "random_control", "irl_policy"} <= set(row["returns"])
+        want = {"constant_control", "random_control", "irl_policy"}
+        assert want <= set(row["returns"])
     else:
         assert not (out / "reward.msgpack").exists()
     assert "scored:" in capsys.readouterr().out
+
+
+def test_resumed_gail_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch):
+    from jaxirl import checkpoint
+
+    small = ["--demos", demo_file, "--method", "gail", "--epochs", "2",
+             "--ppo-updates", "2", "--eval-episodes", "2", "--quiet"]
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert train.main([*small, "--out", str(full)]) == 0
+    real_save = checkpoint.save
+
+    def interrupt_after_first_epoch(path, tree):
+        real_save(path, tree)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(checkpoint, "save", interrupt_after_first_epoch)
+    assert train.main([*small, "--out", str(part)]) == 130
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    assert train.main(["--resume", str(part), "--quiet"]) == 0
+    a, b = ([json.loads(x) for x in open(d / "metrics.jsonl")] for d in (full, part))
+    assert len(a) == len(b) == 2
+    for ra, rb in zip(a, b, strict=True):
+        for k in ("disc_loss", "rollout_return", "expert_d", "policy_d"):
+            np.testing.assert_allclose(ra[k], rb[k], rtol=1e-5, err_msg=k)
+    ta, tb = (json.load(open(d / "table_row.json")) for d in (full, part))
+    assert ta["returns"] == tb["returns"]
 
 
 def test_default_method_is_rbf_and_out_dirs_name_the_method():
@@ -212,7 +240,8 @@ def test_default_method_is_rbf_and_out_dirs_name_the_method():
     cfg = RunConfig(env="seals/CartPole-v0").resolved()
     assert cfg.method == "rbf" and cfg.out.endswith("seals-CartPole-v0-learned-s0")
     gail = RunConfig(env="seals/CartPole-v0", method="gail").resolved()
-    assert gail.out.endswith("seals-CartPole-v0-gail-s0") and gail.epochs == 2 * cfg.epochs
+    assert gail.out.endswith("seals-CartPole-v0-gail-s0")
+    assert gail.epochs == 2 * cfg.epochs
     assert RunConfig.from_dict(gail.to_dict()) == gail
 
 

@@ -1,4 +1,4 @@
-"""A small MLP reward of the standardised state: AIRL's state-only ``g(s)``, as a family.
+"""A small MLP reward of the standardised state (AIRL's state-only ``g(s)``), a family.
 
 ``R(s) = MLP(clip(z))``, ``z = (s - mean) / std`` with the expert's statistics, a Linen
 ``MLP`` (``hidden_sizes`` ReLU layers, one linear output). AIRL
@@ -43,7 +43,8 @@ class MLP(nn.Module):
 def layer_sizes(net: Any) -> tuple[int, ...]:
     """Output width of every ``Dense`` layer of an ``MLP``'s params (static shapes)."""
     layers = net["params"]
-    return tuple(int(layers[f"Dense_{i}"]["kernel"].shape[1]) for i in range(len(layers)))
+    return tuple(int(layers[f"Dense_{i}"]["kernel"].shape[1])
+                 for i in range(len(layers)))
 
 
 def apply_mlp(net: Any, x: jax.Array) -> jax.Array:
