@@ -8,7 +8,8 @@ seals/CartPole-v0, timed, in a virtual environment of its own.
 imitation (with PyTorch, stable-baselines3 and seals) is never a dependency of jaxirl:
 the first run creates ``--venv`` (``python -m venv``) and pip-installs
 ``imitation==1.0.1`` and ``seals`` into it, which needs pip to reach the package
-registry (it downloads PyTorch, several hundred MB); then this script re-runs itself
+registry (PyPI's PyTorch wheels bring their CUDA libraries: about 6 GB on disk, a few
+minutes); then this script re-runs itself
 inside that environment (``--inner``). Nothing is installed into the interpreter that
 runs jaxirl.
 
