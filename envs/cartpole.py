@@ -205,6 +205,7 @@ SPEC = EnvSpec(
     **_COMMON,
 )
 SEALS_SPEC = EnvSpec(
+    terminates=False,
     name="seals/CartPole-v0",
     make=lambda **kwargs: CartPole(fixed_horizon=True, **kwargs),
     gym_wrapper=FixedHorizonCartPole,

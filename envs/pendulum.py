@@ -155,6 +155,7 @@ def energy_swing_up(obs: np.ndarray) -> np.ndarray:
 
 
 SPEC = EnvSpec(
+    terminates=False,
     name="Pendulum-v1",
     make=Pendulum,
     time_limit=Pendulum.max_episode_steps,

@@ -99,6 +99,12 @@ class EnvSpec:
         the Gaussian stays unbounded for PPO's log-probabilities, but an env that
         charges for the action (MountainCarContinuous) is never paid more than the
         bounds allow.
+      terminates: whether an episode can end before its time limit (a pole that falls,
+        a car at its goal). Then the IRL loop by default treats a termination as
+        entering an absorbing state for the rest of the horizon and learns the
+        reward's constant from it (``jaxirl.losses``; ``--absorbing``). False for
+        fixed-horizon tasks (Pendulum, seals' variants), where nothing changes either
+        way.
     """
 
     name: str
@@ -119,6 +125,7 @@ class EnvSpec:
     obs_to_phys: Callable[[np.ndarray], np.ndarray] = lambda obs: obs
     scripted_policy: Callable[[np.ndarray], np.ndarray] | None = None
     action_bounds: tuple[float, float] = (-1.0, 1.0)
+    terminates: bool = True
 
     def __post_init__(self):
         if self.irl is None:

@@ -60,6 +60,11 @@ class Hparams(NamedTuple):
       log_width_range: log widths stay within ``log sigma_0 +- log_width_range``.
       width_mask: 1 lets the widths learn (the ``learned`` method), 0 freezes them.
       centre_mask: 1 lets the centres learn too.
+      absorbing: 1 treats episode ends by termination as entering an absorbing state
+        of reward 0 for the rest of the horizon (DAC, Kostrikov et al. 2019): feature
+        expectations count the expert's and the policy's live states over that
+        horizon, and the reward's constant ``bias`` learns from the difference
+        (``jaxirl.losses``). 0: plain means over the states, the bias fixed.
     """
 
     lr: Any
@@ -70,6 +75,7 @@ class Hparams(NamedTuple):
     log_width_range: Any
     width_mask: Any
     centre_mask: Any
+    absorbing: Any
 
 
 def make_hparams(
@@ -82,6 +88,7 @@ def make_hparams(
     log_width_range: float = float(np.log(4.0)),
     learn_widths: bool = False,
     learn_centres: bool = False,
+    absorbing: bool = False,
 ) -> Hparams:
     """``Hparams`` as float32 scalars (the defaults are the report's settings)."""
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
@@ -94,6 +101,7 @@ def make_hparams(
         log_width_range=f(log_width_range),
         width_mask=f(float(learn_widths)),
         centre_mask=f(float(learn_centres)),
+        absorbing=f(float(absorbing)),
     )
 
 

@@ -126,6 +126,21 @@ def expert_states(demos: Demonstrations, include_final: bool = False) -> np.ndar
     return demos.observations[transition_obs_index(demos)]
 
 
+def live_fraction(demos: Demonstrations, horizon: int) -> float:
+    """The expert's fraction of ``horizon``-step episodes spent alive.
+
+    A terminated episode of ``T_i < horizon`` transitions spends the rest of the horizon
+    in an absorbing state (``jaxirl.losses.live_fraction``, which this mirrors on the
+    host); a truncated or cut one counts its own length. 1.0 when no episode terminated
+    before the horizon.
+    """
+    lengths = demos.episode_lengths.astype(np.float64)
+    ends = np.cumsum(demos.episode_lengths) - 1
+    terminated = demos.terminations[ends].astype(np.float64)
+    absorbed = terminated * np.maximum(horizon - lengths, 0.0)
+    return float(lengths.sum() / max(lengths.sum() + absorbed.sum(), 1.0))
+
+
 def transition_obs_index(demos: Demonstrations) -> np.ndarray:
     """``[N]`` index into ``observations`` of each ``s_t`` (plus one: ``s_{t+1}``)."""
     episode_of = np.repeat(np.arange(demos.num_episodes), demos.episode_lengths)

@@ -6,6 +6,7 @@
     irl = make_irl(cfg, jaxirl.families.RBF)
     state = irl.init(key, reward_params, hparams)
     state, metrics = jax.jit(irl.step)(state, expert_obs)      # one epoch
+    state, metrics = jax.jit(irl.step)(state, Expert(expert_obs, live))  # absorbing
 
 An epoch trains the warm-started PPO policy on the current reward, rolls it out from fresh
 resets, and takes one optax step on ``compute_feature_matching_loss``. Width methods
@@ -27,7 +28,7 @@ import optax
 from jaxirl import ppo
 from jaxirl.config import Hparams, StaticConfig
 from jaxirl.families.base import RewardFamily
-from jaxirl.losses import compute_feature_matching_loss, feature_expectations
+from jaxirl.losses import compute_feature_matching_loss, feature_expectations, live_fraction
 from jaxirl.types import PRNGKey
 
 RewardParams = Any  # the family's parameter pytree
@@ -54,6 +55,27 @@ class IRLState(NamedTuple):
     hparams: Hparams
     key: PRNGKey
     epoch: jax.Array
+
+
+class Expert(NamedTuple):
+    """The demonstrations as the IRL step reads them (a pytree).
+
+    Attributes:
+      obs: ``[N, d]`` the expert's pre-step states.
+      live: ``[]`` the expert's ``jaxirl.losses.live_fraction`` over the IRL horizon
+        (``jaxirl.demos.live_fraction``); read only with ``Hparams.absorbing``.
+    """
+
+    obs: jax.Array
+    live: jax.Array
+
+
+def as_expert(expert) -> Expert:
+    """``expert`` as an ``Expert``: an ``[N, d]`` array is one with ``live`` 1 (every
+    demonstration lasts the horizon)."""
+    if isinstance(expert, Expert):
+        return expert
+    return Expert(jnp.asarray(expert), jnp.ones((), jnp.float32))
 
 
 def frozen(hp: Hparams) -> Hparams:
@@ -92,6 +114,13 @@ def first_episode_weights(traj) -> jax.Array:
     return (before == 0).astype(jnp.float32)
 
 
+def policy_live_fraction(traj, weights: jax.Array, hp: Hparams) -> jax.Array:
+    """``[]`` the rollout's first episodes' ``live_fraction`` over the rollout's
+    ``T`` steps with ``hp.absorbing``, else exactly 1."""
+    live = live_fraction(weights.sum(0), (weights * traj.done).sum(0), weights.shape[0])
+    return jnp.where(hp.absorbing > 0, live, 1.0)
+
+
 def update_reward(
     family: RewardFamily,
     params: RewardParams,
@@ -101,6 +130,8 @@ def update_reward(
     expert_obs: jax.Array,
     policy_obs: jax.Array,
     policy_weights: jax.Array,
+    expert_live: jax.Array = 1.0,
+    policy_live: jax.Array = 1.0,
 ) -> tuple[RewardParams, Any, jax.Array]:
     """One optax step on the feature-matching loss, rollouts held fixed.
 
@@ -111,6 +142,7 @@ def update_reward(
       init_params: the initial reward (anchor of penalties and constraints).
       hp: hyperparameters (``width_mask``/``centre_mask`` gate the shape updates).
       expert_obs: ``[N, d]``; policy_obs: ``[T, B, d]``; policy_weights: ``[T, B]``.
+      expert_live, policy_live: each side's live fraction (``jaxirl.losses``).
 
     Returns:
       ``(params, opt_state, loss)``, the new params projected by ``family.project``
@@ -118,7 +150,8 @@ def update_reward(
     """
     loss, grads = jax.value_and_grad(
         lambda p: compute_feature_matching_loss(
-            family, p, init_params, hp, expert_obs, policy_obs, policy_weights
+            family, p, init_params, hp, expert_obs, policy_obs, policy_weights,
+            expert_live, policy_live,
         )
     )(params)
     tx = make_optimizer(family, params, hp)
@@ -135,7 +168,7 @@ class IRL(NamedTuple):
 
 
 def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
-    """Builds ``init`` and the pure epoch step ``irl_step(state, expert_obs)``.
+    """Builds ``init`` and the pure epoch step ``irl_step(state, expert)``.
 
     Args:
       cfg: static configuration.
@@ -143,8 +176,11 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
 
     Returns:
       ``IRL(init, step, cfg, family)``: ``init(key, reward_params, hparams) ->
-      IRLState`` and ``step(state, expert_obs [N, d]) -> (state, metrics)`` where
-      metrics hold ``gap`` (``||mu_E - mu_R||``, before the update), ``loss``,
+      IRLState`` and ``step(state, expert) -> (state, metrics)``, ``expert`` an
+      ``Expert`` or the ``[N, d]`` expert states, where metrics hold ``gap``
+      (``||mu_E - mu_R||``, before the update; with ``hp.absorbing`` the live
+      fractions are one more feature), ``live`` (the rollout's live fraction; 1
+      without absorbing states), ``loss``,
       ``rollout_return`` (mean true return of the rollout's first episodes, capped at
       ``rollout_steps``), ``ppo_return`` (mean true return of training episodes in the
       last PPO update), ``lr`` (the weights' step this epoch), ``reward_params`` (after
@@ -165,20 +201,27 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
             epoch=jnp.zeros((), jnp.int32),
         )
 
-    def step(state: IRLState, expert_obs: jax.Array) -> tuple[IRLState, dict]:
+    def step(state: IRLState, expert) -> tuple[IRLState, dict]:
         hp, params = state.hparams, state.reward_params
+        expert_obs, expert_live = as_expert(expert)
+        expert_live = jnp.where(hp.absorbing > 0, expert_live, 1.0)
         key, k_roll = jax.random.split(state.key)
         ppo_state, ppo_metrics = ppo_train(state.ppo_state, params)
         traj = jax.lax.stop_gradient(roll(ppo_state, k_roll))
         weights = first_episode_weights(traj)
+        policy_live = policy_live_fraction(traj, weights, hp)
         mu_e, mu_p = feature_expectations(family, params, expert_obs, traj.obs, weights)
         new, opt_state, loss = update_reward(
             family, params, state.opt_state, state.init_reward_params, hp, expert_obs,
-            traj.obs, weights,
+            traj.obs, weights, expert_live, policy_live,
         )
         n_eps = jnp.maximum(weights[0].size, 1)
+        # with absorbing states the live fraction is one more feature (the bias's)
+        gap = jnp.linalg.norm(expert_live * mu_e - policy_live * mu_p)
         metrics = dict(
-            gap=jnp.linalg.norm(mu_e - mu_p),
+            gap=jnp.where(hp.absorbing > 0,
+                          jnp.hypot(gap, expert_live - policy_live), gap),
+            live=policy_live,
             loss=loss,
             rollout_return=(traj.reward * weights).sum() / n_eps,
             ppo_return=ppo_metrics["episode_return"][-1],

@@ -10,6 +10,16 @@ with the reward family's penalties (``lambda ||w||^2``, and for learned kernel w
 Its gradient in ``w`` is ``mu_R - mu_E + 2 lambda w``, so gradient descent on L is
 ``w <- w + lr (mu_E - mu_R)``. Feature expectations are plain (undiscounted) means over
 the states of the expert's episodes and of the policy's first episodes.
+
+Episodes that *terminate* (a pole that falls, a car that reaches its goal) are shorter
+than the horizon ``H`` of the comparison (the IRL rollout's length). With
+``Hparams.absorbing`` a terminated episode enters an absorbing state of reward 0 for
+the rest of ``H`` (DAC, Kostrikov et al. 2019, "Discriminator-Actor-Critic"), so each
+side's expectation is ``live * mean over its states``, with ``live`` the fraction of
+its ``H``-step horizon spent alive (``live_fraction``). The reward's constant ``bias``
+then has gradient ``live_R - live_E``: it rises when the policy dies sooner than the
+expert (surviving pays) and falls when the expert ends its episodes sooner (reaching
+the goal pays). Without terminations ``live`` is exactly 1 and nothing changes.
 """
 
 from __future__ import annotations
@@ -26,6 +36,25 @@ def weighted_mean(x: jax.Array, weights: jax.Array) -> jax.Array:
     return (x * w).sum(tuple(range(weights.ndim))) / jnp.maximum(weights.sum(), 1.0)
 
 
+def live_fraction(lengths: jax.Array, terminated: jax.Array, horizon) -> jax.Array:
+    """``[]`` fraction of ``E`` episodes' ``horizon`` steps spent in live states.
+
+    An episode of ``lengths[i]`` states that terminated is absorbed for the
+    ``horizon - lengths[i]`` steps left (none if it is longer); one that did not
+    (truncated, or cut by the end of the recording) counts its own length only.
+    Exactly 1 when nothing terminated before the horizon.
+
+    Args:
+      lengths: ``[E]`` live states per episode.
+      terminated: ``[E]`` 0/1, the episode ended by termination.
+      horizon: the comparison's horizon ``H``.
+    """
+    lengths = jnp.asarray(lengths, jnp.float32)
+    absorbed = jnp.asarray(terminated, jnp.float32) * jnp.maximum(horizon - lengths, 0.0)
+    live = lengths.sum()
+    return live / jnp.maximum(live + absorbed.sum(), 1.0)
+
+
 def compute_feature_matching_loss(
     family: RewardFamily,
     params,
@@ -34,6 +63,8 @@ def compute_feature_matching_loss(
     expert_obs: jax.Array,
     policy_obs: jax.Array,
     policy_weights: jax.Array,
+    expert_live: jax.Array = 1.0,
+    policy_live: jax.Array = 1.0,
 ) -> jax.Array:
     """``L(theta)`` above: the family's penalties added to the reward gap.
 
@@ -45,6 +76,8 @@ def compute_feature_matching_loss(
       expert_obs: ``[N, d]`` expert states.
       policy_obs: ``[T, B, d]`` rollout states (treated as data: stop-gradiented).
       policy_weights: ``[T, B]`` 0/1, which rollout states count.
+      expert_live, policy_live: ``[]`` each side's ``live_fraction`` (1: no absorbing
+        states).
 
     Returns:
       Scalar loss.
@@ -54,7 +87,7 @@ def compute_feature_matching_loss(
         family.reward(params, policy_obs)[..., None], policy_weights
     )[0]
     r_expert = family.reward(params, expert_obs).mean()
-    loss = r_policy - r_expert
+    loss = policy_live * r_policy - expert_live * r_expert
     for term in family.penalties(params, init_params, hp):
         loss = loss + term
     return loss

@@ -174,7 +174,7 @@ def setup(cfg: RunConfig, data: pipeline.RunData) -> Setup:
         m = pipeline.make_machine(cfg, POLY)
         state = m.irl.init(key, init_poly(data.expert_obs),
                            pipeline.run_hparams(cfg, False))
-        return Setup(m, state, data.expert_obs)
+        return Setup(m, state, data.expert)
     expert = adversarial.expert_data(data)
     if cfg.method in adversarial.KINDS:
         m = adversarial_machine(cfg, cfg.method)

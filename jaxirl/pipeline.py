@@ -5,8 +5,8 @@ Both commands run this, a single run being a sweep of one:
     data = load_data(cfg)                               # demonstrations (host)
     machine = make_machine(cfg, RBF)                    # the compiled IRL step
     states = stack([machine.irl.init(key, params, hp) for ...])
-    final, metrics = run_epochs(machine.irl.step, states, data.expert_obs, cfg.epochs)
-    fresh = train_fresh(machine, cfg, final.reward_params, seeds, data.expert_obs)
+    final, metrics = run_epochs(machine.irl.step, states, data.expert, cfg.epochs)
+    fresh = train_fresh(machine, cfg, final.reward_params, seeds, data.expert)
     returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
 
 ``run_epochs`` is the one host loop over IRL epochs: one call of the jitted step per
@@ -33,7 +33,7 @@ from jaxirl import config, demos, distributed, experts, ppo
 from jaxirl.evaluation import reward_agreement
 from jaxirl.families import POLY
 from jaxirl.families.base import RewardFamily
-from jaxirl.irl import IRL, frozen, make_irl
+from jaxirl.irl import IRL, Expert, frozen, make_irl
 from jaxirl.run_config import RunConfig, eval_seed, run_keys
 from jaxirl.widths import init_poly
 
@@ -45,6 +45,7 @@ class RunData(NamedTuple):
     demos: demos.Demonstrations
     expert_obs: np.ndarray  # [N, d] float32 pre-step expert states
     transitions: tuple[np.ndarray, np.ndarray, np.ndarray]  # (obs, actions, next_obs)
+    expert: Expert  # what the IRL step reads: the states and their live fraction
 
 
 def demos_path(cfg: RunConfig) -> str:
@@ -70,9 +71,16 @@ def load_data(cfg: RunConfig, log: Callable[[str], Any] = print) -> RunData:
                 seed=cfg.seed, out=path, demonstrator=cfg.demonstrator,
             )
         demo = demos.load_demos(path, env_name=cfg.env)
+    return run_data(demo, cfg.expert_steps)
+
+
+def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
+    """``RunData`` of loaded demonstrations, compared with ``horizon``-step rollouts."""
     idx = demos.transition_obs_index(demo)
     transitions = (demo.observations[idx], demo.actions, demo.observations[idx + 1])
-    return RunData(demo, demos.expert_states(demo).astype(np.float32), transitions)
+    obs = demos.expert_states(demo).astype(np.float32)
+    live = np.float32(demos.live_fraction(demo, horizon))
+    return RunData(demo, obs, transitions, Expert(obs, live))
 
 
 # ------------------------------------------------------------------------- machine
@@ -115,6 +123,7 @@ def run_hparams(cfg: RunConfig, learn_widths: bool) -> config.Hparams:
         width_reg=cfg.width_reg,
         learn_widths=learn_widths,
         learn_centres=cfg.learn_centres and learn_widths,
+        absorbing=bool(cfg.absorbing),
     )
 
 
@@ -197,10 +206,11 @@ def run_epochs(
     """Trains stacked states ``epochs`` times, chunk by chunk, through one compiled step.
 
     Args:
-      step: the pure, unbatched ``irl_step(state, expert_obs) -> (state, metrics)``.
+      step: the pure, unbatched ``irl_step(state, expert) -> (state, metrics)``.
       states: ``IRLState`` stacked over configurations (leading axis N).
-      expert_obs: ``[n, d]`` expert states (shared by all configurations), or
-        whatever pytree ``step`` takes (``jaxirl.adversarial.ExpertData``).
+      expert_obs: what ``step`` takes of the demonstrations, shared by all
+        configurations: ``jaxirl.irl.Expert`` (``RunData.expert``), ``[n, d]`` expert
+        states, or another method's pytree (``jaxirl.adversarial.ExpertData``).
       epochs: epochs to run from the states' current epoch.
       chunk_size: configurations per call (None: all at once). Rounded up to a multiple
         of the device count; the last chunk is padded with copies of the last
@@ -276,7 +286,9 @@ def train_fresh(
 def control_rewards(learned, key):
     """``(constant, random)`` control rewards shaped like a linear family's ``learned``
     reward (fields ``weights``, ``bias``, optionally ``mask``): weights 0 and bias 1;
-    random normal weights scaled to the learned weights' norm."""
+    random normal weights scaled to the learned weights' norm, with the learned bias
+    (0 unless absorbing states trained it: then the control has the learned value of
+    ending an episode, and only the shape of the reward is random)."""
     const = learned._replace(
         weights=jnp.zeros_like(learned.weights), bias=jnp.ones_like(learned.bias)
     )
@@ -360,8 +372,8 @@ def run_baseline(cfg: RunConfig, data: RunData, seeds: Sequence[int]) -> Baselin
     poly = init_poly(data.expert_obs)
     hp = run_hparams(cfg, False)
     states = stack([machine.irl.init(run_keys(s).irl, poly, hp) for s in seeds])
-    final, metrics = run_epochs(machine.irl.step, states, data.expert_obs, cfg.epochs)
+    final, metrics = run_epochs(machine.irl.step, states, data.expert, cfg.epochs)
     rewards = distributed.fetch(final.reward_params)
-    fresh = train_fresh(machine, cfg, rewards, seeds, data.expert_obs)
+    fresh = train_fresh(machine, cfg, rewards, seeds, data.expert)
     returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
     return BaselineResult(metrics, rewards, returns, agreements(cfg, rewards, data))

@@ -55,6 +55,7 @@ class RunConfig:
     width_lr: float = 0.05
     width_reg: float = 0.1
     learn_centres: bool = False
+    absorbing: bool | None = None  # default: whether the environment's episodes terminate
     seed: int = 0
     eval_episodes: int = 100
     controls: bool = True
@@ -77,6 +78,7 @@ class RunConfig:
             "bandit_trials": d.bandit_trials,
             "epochs": d.epochs * METHOD_EPOCH_SCALE.get(self.method, 1),
             "ppo_updates": d.ppo_updates,
+            "absorbing": self.spec.terminates,
         }
         cfg = dataclasses.replace(
             self, **{k: v for k, v in fill.items() if getattr(self, k) is None}

@@ -62,7 +62,7 @@ def _progress(total, initial, desc, enabled):
     return bar, update
 
 
-def _train_irl(cfg, machine, state, expert_obs, progress, log):
+def _train_irl(cfg, machine, state, expert, progress, log):
     """The IRL epochs of one run, resumed from its checkpoint if there is one."""
     ckpt = os.path.join(cfg.out, "checkpoint.msgpack")
     history: list[dict] = []
@@ -79,7 +79,7 @@ def _train_irl(cfg, machine, state, expert_obs, progress, log):
 
     bar, update = _progress(cfg.epochs, start, "IRL", progress)
     final, _ = pipeline.run_epochs(
-        machine.irl.step, stack([state]), expert_obs, cfg.epochs - start,
+        machine.irl.step, stack([state]), expert, cfg.epochs - start,
         callbacks=[record, update],
     )
     bar.close()
@@ -97,7 +97,7 @@ def _evaluate(cfg, machine, final, data, control_rewards=None) -> dict[str, Any]
         pipeline.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)
     )
     rewards = jax.device_get(final.reward_params)
-    fresh = pipeline.train_fresh(machine, cfg, rewards, [cfg.seed], data.expert_obs)
+    fresh = pipeline.train_fresh(machine, cfg, rewards, [cfg.seed], data.expert)
     ret = {
         "expert": {"mean": meta.get("expert_mean_return"),
                    "std": meta.get("expert_std_return")},
@@ -109,7 +109,7 @@ def _evaluate(cfg, machine, final, data, control_rewards=None) -> dict[str, Any]
         const, rand = control_rewards(index(rewards, 0), keys.random_weights)
         for name, params in (("constant_control", const), ("random_control", rand)):
             st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
-                                      data.expert_obs, keys=[keys.control])
+                                      data.expert, keys=[keys.control])
             ret[name] = ev(st, "control")
     ret["random_policy"] = summarise_returns(
         pipeline.random_policy_returns(cfg, cfg.eval_episodes)
@@ -160,7 +160,7 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
     state = machine.irl.init(run_keys(cfg.seed).irl, init.params, hp)
     t1 = time.perf_counter()
-    final, history = _train_irl(cfg, machine, state, data.expert_obs, progress, log)
+    final, history = _train_irl(cfg, machine, state, data.expert, progress, log)
     timings["irl_s"] = time.perf_counter() - t1
     learned = index(jax.device_get(final.reward_params), 0)
     checkpoint.save_reward(cfg.out, learned, {"env": cfg.spec.name,
@@ -264,13 +264,13 @@ def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
                disable=not (progress and main))
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
-        machine.irl.step, _init_states(cfg, machine, data.expert_obs), data.expert_obs,
+        machine.irl.step, _init_states(cfg, machine, data.expert_obs), data.expert,
         rc.epochs, cfg.chunk_size, [tick],
     )
     t_irl = time.perf_counter() - t0
     rewards = distributed.fetch(final.reward_params)
     fresh = pipeline.train_fresh(machine, rc, rewards, [s for *_, s in confs],
-                                 data.expert_obs, cfg.chunk_size, callbacks=[tick])
+                                 data.expert, cfg.chunk_size, callbacks=[tick])
     bar.close()
     returns = pipeline.evaluate_policies(machine, fresh.ppo_state, rc.eval_episodes,
                                          "fresh")

@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
       help="configurations per vmapped call, to bound memory (default: all at once)")
     a("--no-baseline", dest="baseline", action="store_false",
       help="skip the polynomial-feature baseline (run by default)")
+    a("--absorbing", action=argparse.BooleanOptionalAction, default=None,
+      help="absorbing states after termination (see python -m jaxirl.train --help; "
+      "default: where the environment's episodes can terminate)")
     a("--demos", help="demonstrations file (default: the cached expert's)")
     a("--seed", type=int, default=0, help="seed of the demonstrations and the bandit")
     a("--out", help="sweep directory (default: sweeps/<env>)")
@@ -75,7 +78,7 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
             env=args.env, demos=args.demos, epochs=args.epochs,
             ppo_updates=args.ppo_updates, eval_episodes=args.eval_episodes,
             baseline=args.baseline, seed=args.seed, lr=args.lr, coverage=args.coverage,
-            cache_dir=args.cache_dir, out="unused",
+            cache_dir=args.cache_dir, absorbing=args.absorbing, out="unused",
         ).resolved()
     except ValueError as e:  # an unknown environment
         raise UserError(str(e)) from None

@@ -75,6 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
     a("--width-reg", type=float, default=0.1,
       help="pull of learned log widths toward their initial values")
     a("--learn-centres", action="store_true", help="learned method: move centres too")
+    a("--absorbing", action=argparse.BooleanOptionalAction, default=None,
+      help="treat an episode's termination as entering an absorbing state for the "
+      "rest of the rollout's horizon and learn the reward's constant from it (DAC; "
+      "see jaxirl.losses). Default: on where the environment's episodes can "
+      "terminate (its spec's `terminates`)")
     a("--seed", type=int, default=0, help="seed of everything (same seed, same numbers)")
     a("--eval-episodes", type=int, default=100, help="gymnasium episodes per evaluation")
     a("--no-controls", dest="controls", action="store_false",

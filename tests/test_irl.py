@@ -227,3 +227,86 @@ def test_a_third_family_runs_the_unchanged_irl_step(machine, expert_obs):
         TOY, p0, irl.make_optimizer(TOY, p0, hp).init(p0), p0, hp, ex, pol, w
     )
     np.testing.assert_allclose(new.weights, 0.5 * (mu_e - mu_p), rtol=1e-5, atol=1e-7)
+
+
+# ---------------------------------------------------------------- absorbing states
+def test_live_fraction_counts_absorbed_steps_only_after_a_termination():
+    from jaxirl.losses import live_fraction
+
+    # 3 episodes against a 10-step horizon: terminated at 4 (6 absorbed steps),
+    # truncated at 7 (its own length), cut at 12 (longer than the horizon: none).
+    live = live_fraction(jnp.array([4.0, 7.0, 12.0]), jnp.array([1.0, 0.0, 0.0]), 10)
+    np.testing.assert_allclose(float(live), 23 / 29, rtol=1e-6)
+    # Nothing terminated: exactly 1 (so the loss is unchanged, bit for bit).
+    assert float(live_fraction(jnp.array([5.0, 9.0]), jnp.zeros(2), 10)) == 1.0
+    # The expert's host-side mirror agrees on a demonstrations file.
+    from types import SimpleNamespace
+
+    from jaxirl import demos
+
+    eps = SimpleNamespace(
+        observations=[np.zeros((5, 2)), np.zeros((8, 2))],
+        actions=[np.zeros(4, np.int64), np.zeros(7, np.int64)],
+        rewards=[np.zeros(4), np.zeros(7)],
+        terminations=[np.array([0, 0, 0, 1], bool), np.zeros(7, bool)],
+        truncations=[np.zeros(4, bool), np.array([0] * 6 + [1], bool)],
+    )
+    d = demos.from_episodes(eps, {"environment": "x"})
+    assert demos.live_fraction(d, 10) == pytest.approx(11 / 17)
+    assert demos.live_fraction(d, 4) == 1.0
+
+
+def test_absorbing_bias_gradient_is_the_live_fraction_gap(expert_obs):
+    # With absorbing states the reward's constant has gradient live_R - live_E (the
+    # absorbing state pays 0): a policy that dies sooner than the expert raises the
+    # bias (surviving pays), one that lives longer than the expert lowers it.
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    policy_obs = jnp.asarray(expert_obs[:200].reshape(20, 10, 4))
+    w = jnp.ones((20, 10))
+    for absorbing, e_live, p_live, step in ((1.0, 1.0, 0.25, 0.75), (1.0, 0.1, 1.0, -0.9),
+                                            (0.0, 0.1, 1.0, 0.0)):
+        hp = config.make_hparams(lr=1.0, absorbing=bool(absorbing))
+        opt_state = irl.make_optimizer(RBF, params, hp).init(params)
+        new, _, _ = irl.update_reward(RBF, params, opt_state, params, hp,
+                                      jnp.asarray(expert_obs), policy_obs, w,
+                                      jnp.float32(e_live), jnp.float32(p_live))
+        np.testing.assert_allclose(float(new.bias - params.bias), step, atol=1e-5)
+
+
+def test_absorbing_off_ignores_the_experts_live_fraction(machine, expert_obs):
+    # hp.absorbing = 0 is the plain-means objective whatever Expert.live says, and an
+    # [N, d] array is an Expert with live 1: one program, the same numbers.
+    m, step = machine
+    s = _state(machine, expert_obs)
+    a, ma = step(s, jnp.asarray(expert_obs))
+    b, mb = step(s, irl.Expert(jnp.asarray(expert_obs), jnp.float32(0.3)))
+    chex.assert_trees_all_equal(a.reward_params, b.reward_params)
+    assert float(ma["live"]) == 1.0 and float(a.reward_params.bias) == 0.0
+
+
+def test_policy_live_fraction_of_a_rollout():
+    # 2 envs, 6 steps: env 0 terminates at step 2 (3 live states, 3 absorbed), env 1
+    # is truncated at step 3 and then terminates in its second episode (ignored).
+    from types import SimpleNamespace
+
+    done = jnp.zeros((6, 2)).at[2, 0].set(1.0).at[5, 1].set(1.0)
+    trunc = jnp.zeros((6, 2)).at[3, 1].set(1.0)
+    traj = SimpleNamespace(done=done, truncation=trunc)
+    w = irl.first_episode_weights(traj)
+    on, off = config.make_hparams(absorbing=True), config.make_hparams()
+    np.testing.assert_allclose(float(irl.policy_live_fraction(traj, w, on)), 7 / 10)
+    assert float(irl.policy_live_fraction(traj, w, off)) == 1.0
+
+
+def test_absorbing_step_lowers_the_bias_when_the_expert_ends_sooner(machine, expert_obs):
+    # An expert that ends its episodes by termination a quarter of the way into the
+    # horizon (live 0.25) against a policy alive throughout its 20-step rollout
+    # (CartPole's first steps): the bias falls by lr * (live_R - live_E).
+    m, step = machine
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    hp = config.make_hparams(lr=1.0, absorbing=True)
+    s = m.init(jax.random.key(0), params, hp)
+    new, metrics = step(s, irl.Expert(jnp.asarray(expert_obs), jnp.float32(0.25)))
+    live = float(metrics["live"])
+    assert live > 0.25
+    np.testing.assert_allclose(float(new.reward_params.bias), 0.25 - live, rtol=1e-4)

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import jaxirl
-from jaxirl import adversarial, bc, config, demos, irl, methods, ppo, train, widths
+from jaxirl import adversarial, bc, config, demos, irl, methods, pipeline, ppo, train, widths
 from jaxirl.families import POLY, RBF
 from jaxirl.families import mlp as mlp_family
-from jaxirl.pipeline import RunData, index, stack
+from jaxirl.pipeline import index, stack
 from jaxirl.run_config import RunConfig
 
 ENV = "CartPole-v1"
@@ -27,10 +27,7 @@ def _static(env=ENV):
 
 @pytest.fixture(scope="module")
 def run_data(demo_file):
-    d = demos.load_demos(demo_file, env_name=ENV)
-    idx = demos.transition_obs_index(d)
-    transitions = (d.observations[idx], d.actions, d.observations[idx + 1])
-    return RunData(d, demos.expert_states(d).astype(np.float32), transitions)
+    return pipeline.run_data(demos.load_demos(demo_file, env_name=ENV), 20)
 
 
 def _method(name, run_data, env=ENV):
@@ -85,9 +82,7 @@ def test_continuous_actions(name):
 
     eps = run_episodes("Pendulum-v1", SPEC.scripted_policy, 2, seed=0, max_steps=40)
     d = demos.from_episodes(eps, {"environment": "Pendulum-v1", "seed": 0})
-    idx = demos.transition_obs_index(d)
-    data = RunData(d, demos.expert_states(d).astype(np.float32),
-                   (d.observations[idx], d.actions, d.observations[idx + 1]))
+    data = pipeline.run_data(d, 40)
     step, init, expert = _method(name, data, "Pendulum-v1")
     assert expert.actions.shape == (80, 1) and expert.actions.dtype == np.float32
     state, metrics = jax.jit(step)(init(0), expert)

@@ -21,7 +21,7 @@ class PolyParams(NamedTuple):
     Attributes:
         weights: ``[F]``, ``F = d + d(d+1)/2`` (order of
             :func:`jaxirl.features.poly_terms`).
-        bias: ``[]`` constant offset, never trained.
+        bias: ``[]`` constant offset (trained only with ``Hparams.absorbing``).
         standardiser: expert standardiser (``mean [d]``, ``std [d]``).
     """
 
@@ -62,8 +62,8 @@ POLY = RewardFamily(
     params_type=PolyParams,
     reward=reward,
     features=features,
-    labels=lambda p: PolyParams("weights", "frozen", Standardiser("frozen", "frozen")),
-    mask_grads=lambda grads, hp: grads,
+    labels=lambda p: PolyParams("weights", "weights", Standardiser("frozen", "frozen")),
+    mask_grads=lambda grads, hp: grads._replace(bias=grads.bias * hp.absorbing),
     penalties=lambda p, init, hp: (hp.l2 * jnp.sum(p.weights**2),),
     project=lambda p, init, hp: p,
     report=lambda p: {},

@@ -2,9 +2,10 @@
 
 Isotropic and covariance-aware kernels share one parametrisation (see
 ``jaxirl.features``); K is padded to ``K_max`` with a mask, so one compiled step serves
-every K and width method. ``bias`` is a constant offset the IRL loop never trains (the
-feature-matching loss has gradient ``1 - 1 = 0`` in it); it lets a constant-reward
-control share shapes with a learned reward (weights 0, bias 1).
+every K and width method. ``bias`` is a constant offset, trained with the weights only
+with absorbing states (``Hparams.absorbing``; without them the feature-matching loss
+has gradient ``1 - 1 = 0`` in it); it also lets a constant-reward control share shapes
+with a learned reward (weights 0, bias 1).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ class RBFParams(NamedTuple):
         log_chol: ``[K_max, d, d]`` Cholesky parametrisation of the kernel shape
             (see :mod:`jaxirl.features`); zeros for isotropic kernels.
         weights: ``[K_max]`` reward weights (unconstrained sign).
-        bias: ``[]`` constant offset, never trained.
+        bias: ``[]`` constant offset (trained only with ``Hparams.absorbing``).
         mask: ``[K_max]`` 1 for live centres, 0 for padding.
         standardiser: expert :class:`~jaxirl.features.Standardiser`
             (``mean [d]``, ``std [d]``).
@@ -120,23 +121,25 @@ def rbf_widths(params: RBFParams) -> jax.Array:
 
 
 def _labels(params: RBFParams) -> RBFParams:
-    """Weights by SGD, centres and log widths by Adam, the rest fixed."""
+    """Weights (and the bias) by SGD, centres and log widths by Adam, the rest fixed."""
     return RBFParams(
         centres="shape",
         log_widths="shape",
         log_chol="frozen",
         weights="weights",
-        bias="frozen",
+        bias="weights",
         mask="frozen",
         standardiser=Standardiser("frozen", "frozen"),
     )
 
 
 def _mask_grads(grads: RBFParams, hp) -> RBFParams:
-    """Widths move only with ``hp.width_mask``, centres only with ``hp.centre_mask``."""
+    """Widths move only with ``hp.width_mask``, centres only with ``hp.centre_mask``,
+    the bias only with ``hp.absorbing``."""
     return grads._replace(
         log_widths=grads.log_widths * hp.width_mask,
         centres=grads.centres * hp.centre_mask,
+        bias=grads.bias * hp.absorbing,
     )
 
 
