@@ -19,6 +19,7 @@ from __future__ import annotations
 from envs._process import cache_root, compile_cache_dir, disable_compile_cache
 
 # isort: split
+import numpy as np  # noqa: E402
 from brax.envs.base import Env  # noqa: E402
 from brax.envs.wrappers.training import (  # noqa: E402
     AutoResetWrapper,
@@ -91,6 +92,20 @@ def make_training_env(env: str | EnvSpec, batch_size: int, **kwargs) -> Env:
     )
 
 
+def start_obs_std(env: str | EnvSpec, n: int = 1024, seed: int = 0) -> np.ndarray:
+    """``[d]`` float64 standard deviation of ``n`` start observations (``reset``).
+
+    The spread of where every learner begins: ``jaxirl``'s reward features are never
+    narrower than a fraction of it (``RunConfig.scale_floor``). 0 in a coordinate the
+    reset does not randomise.
+    """
+    import jax
+
+    base = get_spec(env).make()
+    obs = jax.jit(jax.vmap(base.reset))(jax.random.split(jax.random.key(seed), n)).obs
+    return np.asarray(obs, np.float64).std(axis=0)
+
+
 __all__ = [
     "cache_root",
     "compile_cache_dir",
@@ -108,5 +123,6 @@ __all__ = [
     "is_discrete",
     "make",
     "make_training_env",
+    "start_obs_std",
     "register",
 ]

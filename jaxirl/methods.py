@@ -26,7 +26,9 @@ environment's spec has a true reward), and their saved reward loads with
 state-action distribution, not a reward meant to transfer: GAIL is scored by the
 policy trained against it, BC by its cloned policy. Every policy's true return is
 measured over ``eval_episodes`` gymnasium episodes, normalised as ``(score - random) /
-(expert - random)``.
+(expert - random)``. A sweep (``python -m jaxirl.sweep --methods``) runs a method's
+seeds stacked through the same functions (``setup(cfg, data, seeds)``,
+``scored_returns``), seed ``s`` giving the numbers of a run with ``cfg.seed = s``.
 
 Choices made here: the adversarial methods' PPO is the harness's with return
 normalisation, a discount of at most 0.95 and the learning rate annealed to a tenth
@@ -46,7 +48,7 @@ import functools
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import jax
@@ -58,6 +60,7 @@ from jaxirl import (
     bc,
     checkpoint,
     config,
+    distributed,
     outputs,
     pipeline,
     plots,
@@ -167,35 +170,85 @@ class Setup(NamedTuple):
     expert: Any
 
 
-def setup(cfg: RunConfig, data: pipeline.RunData) -> Setup:
-    """The ``Setup`` of ``cfg.method`` (poly, gail, airl or bc) for one seed."""
-    key = run_keys(cfg.seed).irl
+def setup(cfg: RunConfig, data: pipeline.RunData,
+          seeds: Sequence[int] | None = None) -> Setup:
+    """The ``Setup`` of ``cfg.method`` (poly, gail, airl or bc): its state for
+    ``cfg.seed`` or, given ``seeds``, its states for those seeds stacked (a sweep's),
+    seed ``s``'s the same as a run's with ``cfg.seed = s``."""
     if cfg.method == "poly":
-        m = pipeline.make_machine(cfg, POLY)
-        state = m.irl.init(key, init_poly(data.expert_obs),
-                           pipeline.run_hparams(cfg, False))
-        return Setup(m, state, data.expert)
-    expert = adversarial.expert_data(data)
-    if cfg.method in adversarial.KINDS:
-        m = adversarial_machine(cfg, cfg.method)
-        params = m.irl.init_params(jax.random.fold_in(key, 1), expert)
+        m, expert = pipeline.make_machine(cfg, POLY), data.expert
+        poly, hp = init_poly(data.expert_obs), pipeline.run_hparams(cfg, False)
+
+        def init(key):
+            return m.irl.init(key, poly, hp)
+    elif cfg.method in adversarial.KINDS:
+        m, expert = adversarial_machine(cfg, cfg.method), adversarial.expert_data(data)
         hp = adversarial.make_adversarial_hparams(cfg.method)
-        return Setup(m, m.irl.init(key, params, hp), expert)
-    if cfg.method == "bc":
-        m = bc_machine(cfg)
-        return Setup(m, m.irl.init(key, expert, bc.make_bc_hparams()), expert)
-    raise UserError(f"unknown method {cfg.method!r}; valid methods: "
-                    f"{', '.join(METHODS)}")
+
+        def init(key):
+            return m.irl.init(key, m.irl.init_params(jax.random.fold_in(key, 1), expert),
+                              hp)
+    elif cfg.method == "bc":
+        m, expert = bc_machine(cfg), adversarial.expert_data(data)
+
+        def init(key):
+            return m.irl.init(key, expert, bc.make_bc_hparams())
+    else:
+        raise UserError(f"unknown method {cfg.method!r}; valid methods: "
+                        f"{', '.join(METHODS)}")
+    if seeds is None:
+        return Setup(m, init(run_keys(cfg.seed).irl), expert)
+    return Setup(m, stack([init(run_keys(s).irl) for s in seeds]), expert)
+
+
+def check_methods(names: Sequence[str]) -> None:
+    """Raises a one-line ``UserError`` naming the valid methods if one of ``names``
+    is not one (``rbf`` included)."""
+    for name in names:
+        if name not in METHODS:
+            raise UserError(f"unknown method {name!r}; valid methods: "
+                            f"{', '.join(METHODS)}")
 
 
 # ------------------------------------------------------------------------ a run
 def _validate(cfg: RunConfig) -> None:
-    if cfg.method not in METHODS:
-        raise UserError(f"unknown method {cfg.method!r}; valid methods: "
-                        f"{', '.join(METHODS)}")
+    check_methods([cfg.method])
     for name in ("epochs", "ppo_updates", "eval_episodes", "rollout_envs"):
         if int(getattr(cfg, name)) < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1")
+
+
+def _reward_machine(cfg: RunConfig, s: Setup, final) -> tuple[Machine, Any, Callable]:
+    """``(machine, rewards, control_rewards)`` of a reward-learning method's final
+    stacked states: the step that trains fresh policies on the learned rewards (on
+    the host, stacked; AIRL's ``g``) and the maker of their controls."""
+    params = distributed.fetch(final.reward_params)
+    if cfg.method == "airl":
+        return (mlp_machine(cfg), adversarial.recovered_reward(params),
+                mlp_family.control_rewards)
+    return s.machine, params, pipeline.control_rewards
+
+
+def scored_returns(cfg: RunConfig, s: Setup, final, data, seeds: Sequence[int],
+                   chunk_size: int | None = None,
+                   callbacks: Sequence[pipeline.EpochCallback] = ()) -> tuple[Any, Any]:
+    """``(returns [N, eval_episodes], rewards)`` of the policy that scores
+    ``cfg.method`` (``SCORED_POLICY``), for final states stacked over ``seeds``.
+
+    poly, airl: a fresh policy trained on each learned reward (``callbacks`` after its
+    epochs), ``rewards`` the stacked rewards (AIRL's ``g``); gail, bc: the method's
+    own policy, ``rewards`` None. Seed ``s``'s row is what ``run`` reports for
+    ``cfg.seed = s`` (for poly and airl ``run`` trains the same fresh policy in
+    ``runs._evaluate``, beside the controls).
+    """
+    if cfg.method in ("poly", "airl"):
+        machine, rewards, _ = _reward_machine(cfg, s, final)
+        fresh = pipeline.train_fresh(machine, cfg, rewards, seeds, data.expert,
+                                     chunk_size, callbacks=callbacks)
+        return pipeline.evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes,
+                                          "fresh"), rewards
+    return pipeline.evaluate_policies(s.machine, final.ppo_state, cfg.eval_episodes,
+                                      "irl_policy"), None
 
 
 def _evaluate(cfg: RunConfig, s: Setup, final, data) -> tuple[dict, Any]:
@@ -204,16 +257,12 @@ def _evaluate(cfg: RunConfig, s: Setup, final, data) -> tuple[dict, Any]:
     expert = {"mean": meta.get("expert_mean_return"),
               "std": meta.get("expert_std_return")}
     rand = summarise_returns(pipeline.random_policy_returns(cfg, cfg.eval_episodes))
-    if cfg.method == "poly":
-        returns = runs._evaluate(cfg, s.machine, final, data)
-        return returns, index(jax.device_get(final.reward_params), 0)
-    if cfg.method == "airl":
-        g = adversarial.recovered_reward(jax.device_get(final.reward_params))
-        returns = runs._evaluate(cfg, mlp_machine(cfg), final._replace(reward_params=g),
-                                 data, control_rewards=mlp_family.control_rewards)
-        return returns, index(g, 0)
-    ev = pipeline.evaluate_policies(s.machine, final.ppo_state, cfg.eval_episodes,
-                                    "irl_policy")
+    if cfg.method in ("poly", "airl"):
+        machine, rewards, controls = _reward_machine(cfg, s, final)
+        returns = runs._evaluate(cfg, machine, final._replace(reward_params=rewards),
+                                 data, control_rewards=controls)
+        return returns, index(rewards, 0)
+    ev, _ = scored_returns(cfg, s, final, data, [cfg.seed])
     return {"expert": expert, SCORED_POLICY[cfg.method]: summarise_returns(ev[0]),
             "random_policy": rand}, None
 
@@ -330,5 +379,5 @@ def format_summary(row: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["METHODS", "REWARD_METHODS", "SCORED_POLICY", "Setup", "format_summary",
-           "run", "setup"]
+__all__ = ["METHODS", "REWARD_METHODS", "SCORED_POLICY", "Setup", "check_methods",
+           "format_summary", "run", "scored_returns", "setup"]

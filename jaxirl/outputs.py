@@ -11,8 +11,9 @@ A run directory (``python -m jaxirl.train``):
     *.png             gap per epoch, widths, reward progression, expert vs learned
 
 A sweep directory (``python -m jaxirl.sweep``): ``table.md``, ``table.csv``,
-``table_i.json``, ``metrics.npz``, ``config.json``, ``gaps.png``. Every file is written
-to a temporary file and renamed.
+``table_i.json``, ``metrics.npz``, ``config.json``, ``gaps.png``; with ``--methods``
+beyond rbf, a row per method and its per-seed metrics and returns in ``metrics.npz`` as
+``<method>/<name>``. Every file is written to a temporary file and renamed.
 """
 
 from __future__ import annotations
@@ -175,17 +176,31 @@ def _fmt(x, f="{:.3f}"):
     return "—" if x is None else f.format(x)
 
 
-def format_markdown(rows, rc, seeds) -> str:
+# The first column of a row of ``jaxirl.methods``' gail, airl, bc (``--methods``).
+_METHOD_LABELS = {"gail": "GAIL", "airl": "AIRL", "bc": "BC"}
+
+
+def format_markdown(rows, rc, seeds, epochs=None) -> str:
+    """The sweep's ``table.md``; ``epochs``: the IRL epochs of each method other than
+    rbf (noted where not ``rc.epochs``). With rows of gail, airl or bc, the first
+    column is the method, not the features, and the note says what scores them."""
+    others = [r["method"] for r in rows if r["method"] in _METHOD_LABELS]
+    own = [_METHOD_LABELS[m] for m in others if m != "airl"]
+    differ = [f"{m}: {e}" for m, e in (epochs or {}).items() if e != rc.epochs]
+    note = f" ({', '.join(differ)})" if differ else ""
+    scored = f" ({', '.join(own)}: the method's own policy)" if own else ""
     head = (
-        f"{rc.spec.name}: {seeds} seeds per configuration, {rc.epochs} IRL epochs; return = "
-        f"fresh PPO on the final reward, true return over {rc.eval_episodes} gymnasium "
-        "episodes (mean ± std over seeds)\n\n"
-        "| features | width method | K | silhouette | final gap | return | corr (expert) "
-        "| corr (grid) | EPIC |\n|---|---|---|---|---|---|---|---|---|\n"
+        f"{rc.spec.name}: {seeds} seeds per configuration, {rc.epochs} IRL epochs{note}; "
+        f"return = fresh PPO on the final reward{scored}, true return over "
+        f"{rc.eval_episodes} gymnasium episodes (mean ± std over seeds)\n\n"
+        f"| {'method' if others else 'features'} | width method | K | silhouette | "
+        "final gap | return | corr (expert) | corr (grid) | EPIC |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
-        feat = "polynomial" if r["method"] == "polynomial" else "RBF"
+        feat = ("polynomial" if r["method"] == "polynomial"
+                else _METHOD_LABELS.get(r["method"], "RBF"))
         lines.append(
             f"| {feat} | {'—' if feat != 'RBF' else r['method']} | {_fmt(r['k'], '{}')} | "
             f"{_fmt(r['silhouette'], '{:.4f}')} | {_fmt(r['gap_mean'], '{:.4f}')} ± "
@@ -216,14 +231,20 @@ def flat_metrics(metrics: dict) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in flat.items()}
 
 
-def write_sweep(out: str, rows, table_i, metrics, curves, md: str, config: dict) -> None:
-    """The sweep directory's tables, figure, metrics and config."""
-    plots.plot_gap(curves, os.path.join(out, "gaps.png"),
-                   f"{table_i['env']}: gap per width method")
+def write_sweep(out: str, rows, table_i, metrics, curves, md: str, config: dict,
+                method_metrics: dict | None = None) -> None:
+    """The sweep directory's tables, figure, metrics and config; ``method_metrics``
+    (``--methods`` other than rbf) go into metrics.npz as ``<method>/<name>``."""
+    if curves:
+        plots.plot_gap(curves, os.path.join(out, "gaps.png"),
+                       f"{table_i['env']}: gap per width method")
     atomic_write_bytes(os.path.join(out, "table.md"), md.encode())
     atomic_write_bytes(os.path.join(out, "table.csv"), _csv(rows).encode())
     atomic_write_json(os.path.join(out, "table_i.json"), table_i)
+    arrays = flat_metrics(metrics)
+    for m, ms in (method_metrics or {}).items():
+        arrays.update({f"{m}/{k}": v for k, v in flat_metrics(ms).items()})
     buf = io.BytesIO()
-    np.savez(buf, **flat_metrics(metrics))
+    np.savez(buf, **arrays)
     atomic_write_bytes(os.path.join(out, "metrics.npz"), buf.getvalue())
     atomic_write_json(os.path.join(out, "config.json"), config)

@@ -27,9 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+import envs
 from envs.episodes import evaluate_policy
 from envs.gymnasium_adapter import as_numpy_policy
-from jaxirl import config, demos, distributed, experts, ppo
+from jaxirl import config, demos, distributed, experts, ppo, widths
 from jaxirl.evaluation import reward_agreement
 from jaxirl.families import POLY
 from jaxirl.families.base import RewardFamily
@@ -81,6 +82,22 @@ def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
     obs = demos.expert_states(demo).astype(np.float32)
     live = np.float32(demos.live_fraction(demo, horizon))
     return RunData(demo, obs, transitions, Expert(obs, live))
+
+
+def reward_standardiser(cfg: RunConfig, expert_obs: np.ndarray):
+    """The RBF reward's standardiser: the expert's, each std at least
+    ``cfg.scale_floor`` times the spread of the environment's start states
+    (``jaxirl.widths.floored_standardiser``); None (the expert's own) for 0."""
+    if not cfg.scale_floor:
+        return None
+    return widths.floored_standardiser(
+        expert_obs, cfg.scale_floor * _start_std(cfg.spec)
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _start_std(spec) -> np.ndarray:
+    return envs.start_obs_std(spec)
 
 
 # ------------------------------------------------------------------------- machine

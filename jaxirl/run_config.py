@@ -46,6 +46,7 @@ class RunConfig:
     bandit_trials: int | None = None
     width_method: str = "learned"
     coverage: float = 0.5
+    scale_floor: float = 0.0
     epochs: int | None = None
     ppo_updates: int | None = None
     rollout_envs: int = 32
@@ -128,6 +129,10 @@ def validate(cfg: RunConfig, expert_obs: np.ndarray, ks=None, methods=None) -> N
             checks.check_k(k, n)
     if not 0.0 <= cfg.coverage < float("inf"):
         raise UserError(f"--coverage must be a finite number >= 0, got {cfg.coverage}")
+    if not 0.0 <= cfg.scale_floor < float("inf"):
+        raise UserError(
+            f"--scale-floor must be a finite number >= 0, got {cfg.scale_floor}"
+        )
     for name in ("epochs", "ppo_updates", "eval_episodes", "bandit_trials",
                  "rollout_envs"):
         if int(getattr(cfg, name)) < 1:

@@ -155,7 +155,8 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     _prepare_dir(cfg, resume)
     k, k_source, silhouette = _choose_k(cfg, data.expert_obs, timings)
     init = widths.init_rbf_info(data.expert_obs, k, cfg.width_method, cfg.seed,
-                                coverage=cfg.coverage)
+                                coverage=cfg.coverage,
+                                standardiser=pipeline.reward_standardiser(cfg, data.expert_obs))
     machine = pipeline.make_machine(cfg, RBF)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
     state = machine.irl.init(run_keys(cfg.seed).irl, init.params, hp)
@@ -198,7 +199,14 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
 # ------------------------------------------------------------------------ a sweep
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A sweep: the run settings shared by all configurations, and what varies."""
+    """A sweep: the run settings shared by all configurations, and what varies.
+
+    ``methods``: ``rbf`` (K x width methods x seeds) and any others of
+    ``jaxirl.methods.METHODS``, each over the same seeds. ``method_epochs``: the IRL
+    epochs of a method other than rbf where not ``run.epochs`` (``python -m
+    jaxirl.sweep`` gives ``jaxirl.train``'s defaults: twice the environment's for gail
+    and airl).
+    """
 
     run: RunConfig
     ks: tuple[int, ...]
@@ -206,20 +214,46 @@ class SweepConfig:
     seeds: int = 3
     chunk_size: int | None = None
     out: str = "sweeps/sweep"
+    methods: tuple[str, ...] = ("rbf",)
+    method_epochs: dict[str, int] | None = None
 
 
 def configurations(cfg: SweepConfig) -> list[tuple[str, int, int]]:
-    """``(width_method, K, seed)`` of every configuration, in table order."""
+    """``(width_method, K, seed)`` of every rbf configuration, in table order."""
+    if "rbf" not in cfg.methods:
+        return []
     return [(m, k, s) for m in cfg.width_methods for k in cfg.ks for s in range(cfg.seeds)]
+
+
+def method_config(cfg: SweepConfig, method: str) -> RunConfig:
+    """The ``RunConfig`` of ``method`` in a sweep (its seeds' single runs, but for the
+    seed): ``cfg.run`` with that method and its epochs."""
+    epochs = (cfg.method_epochs or {}).get(method, cfg.run.epochs)
+    return dataclasses.replace(cfg.run, method=method, epochs=epochs)
+
+
+def _check(cfg: SweepConfig) -> None:
+    """Raises ``UserError`` for a method that is not one, or a count below 1."""
+    from jaxirl import methods  # imports this module
+
+    if not cfg.methods:
+        raise UserError("--methods names no method")
+    methods.check_methods(cfg.methods)
+    if cfg.seeds < 1:
+        raise UserError("--seeds must be >= 1")
+    for m, e in (cfg.method_epochs or {}).items():
+        if int(e) < 1:
+            raise UserError(f"the epochs of {m} must be >= 1, got {e}")
 
 
 def _init_states(cfg: SweepConfig, machine, expert_obs):
     rc, k_max = cfg.run, max(cfg.ks)
+    std = pipeline.reward_standardiser(rc, expert_obs)
     return stack([
         machine.irl.init(
             run_keys(seed).irl,
             widths.init_rbf(expert_obs, k, method, seed, k_max=k_max,
-                            coverage=rc.coverage),
+                            coverage=rc.coverage, standardiser=std),
             pipeline.run_hparams(rc, method == "learned"),
         )
         for method, k, seed in configurations(cfg)
@@ -238,30 +272,19 @@ def _rows(cfg, confs, sil, metrics, returns, agree):
     return rows
 
 
-def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
-    """Runs a sweep and writes its directory; returns the rows and Table I summary.
+_RBF_TABLE_I = ("best_k", "silhouette", "final_gap", "method", "bandit", "irl_wall_s")
 
-    With several processes (``jaxirl.distributed``), every process calls this with the
-    same ``cfg`` and gets the same result; the configurations are trained and
-    evaluated where their devices are, and only process 0 shows progress and writes
-    the directory.
-    """
-    t0 = time.perf_counter()
+
+def _sweep_rbf(cfg: SweepConfig, data, progress: bool, t0: float) -> dict[str, Any]:
+    """The rbf part of a sweep (bandit, K x width methods x seeds, fresh policies):
+    its rows, metrics, gap curves at the bandit's K and Table I's entries
+    (``_RBF_TABLE_I``; ``irl_wall_s`` from ``t0``, the sweep's start)."""
     rc = cfg.run
-    data = distributed.process_0_first(lambda: pipeline.load_data(rc, log))
-    validate(rc, data.expert_obs, ks=cfg.ks, methods=cfg.width_methods)
-    if cfg.seeds < 1:
-        raise UserError("--seeds must be >= 1")
-    distributed.assert_same(data.expert_obs, "demonstrations")
-    main = distributed.is_main()
-    if main:
-        os.makedirs(cfg.out, exist_ok=True)
     bres = bandit.select_k(data.expert_obs, cfg.ks, rc.bandit_trials, rc.seed)
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, RBF)
     confs = configurations(cfg)
-    bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}",
-               disable=not (progress and main))
+    bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
         machine.irl.step, _init_states(cfg, machine, data.expert_obs), data.expert,
@@ -282,28 +305,105 @@ def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
                                                 if c[0] == m and c[1] == best_k]].mean(1)
         for m in cfg.width_methods
     }
-    if rc.baseline:
-        base = pipeline.run_baseline(rc, data, range(cfg.seeds))
+    ref_row = next(r for r in rows if r["method"] == ref_method and r["k"] == best_k)
+    return {"rows": rows, "metrics": metrics, "curves": curves, "best_k": best_k,
+            "silhouette": float(bres.best_mean), "final_gap": ref_row["gap_mean"],
+            "method": ref_method, "bandit": bres.to_dict(), "irl_wall_s": t_irl}
+
+
+def _sweep_method(cfg: SweepConfig, method: str, data, progress: bool):
+    """``(table row, metrics, returns [seeds, episodes])`` of gail, airl or bc over
+    the sweep's seeds: ``jaxirl.methods``' step over the stacked seeds in one
+    ``run_epochs``, then its scored policy (``methods.scored_returns``), as
+    ``jaxirl.train --method`` trains and scores each seed."""
+    from jaxirl import methods  # imports this module
+
+    mc, seeds = method_config(cfg, method), list(range(cfg.seeds))
+    s = methods.setup(mc, data, seeds)
+    fresh = mc.epochs if method in methods.REWARD_METHODS else 0
+    bar = tqdm(total=mc.epochs + fresh, desc=f"{method} x{len(seeds)}",
+               disable=not progress)
+    tick = lambda *_: bar.update(1)  # noqa: E731
+    final, metrics = pipeline.run_epochs(s.machine.irl.step, s.state, s.expert,
+                                         mc.epochs, cfg.chunk_size, [tick])
+    returns, rewards = methods.scored_returns(mc, s, final, data, seeds,
+                                              cfg.chunk_size, [tick])
+    bar.close()
+    agree = (pipeline.agreements(mc, rewards, data) if rewards is not None else
+             [dict.fromkeys(("corr_expert", "corr_grid", "epic"))] * len(seeds))
+    gaps = metrics["gap"][-1] if "gap" in metrics else []
+    row = outputs.table_row(method, None, None, gaps, returns.mean(1), agree)
+    row.update(scored_policy=methods.SCORED_POLICY[method],
+               seed_returns=returns.mean(1).tolist())
+    return row, metrics, returns
+
+
+def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
+    """Runs a sweep and writes its directory; returns the rows and Table I summary.
+
+    ``cfg.methods``' rbf is the K x width methods x seeds sweep; poly is the
+    polynomial row (the baseline, also run beside rbf unless ``run.baseline`` is
+    off); gail, airl and bc add a row each (``_sweep_method``; per-seed returns in
+    ``seed_returns``, metrics under ``method_metrics``). With several processes
+    (``jaxirl.distributed``), every process calls this with the same ``cfg`` and gets
+    the same result; the configurations are trained and evaluated where their
+    devices are, and only process 0 shows progress and writes the directory.
+    """
+    t0 = time.perf_counter()
+    rc = cfg.run
+    _check(cfg)
+    data = distributed.process_0_first(lambda: pipeline.load_data(rc, log))
+    validate(rc, data.expert_obs, ks=cfg.ks, methods=cfg.width_methods)
+    distributed.assert_same(data.expert_obs, "demonstrations")
+    main = distributed.is_main()
+    if main:
+        os.makedirs(cfg.out, exist_ok=True)
+    rbf = (_sweep_rbf(cfg, data, progress and main, t0) if "rbf" in cfg.methods else
+           dict.fromkeys(_RBF_TABLE_I) | {"rows": [], "metrics": {}, "curves": {}})
+    rows, curves, extra = rbf["rows"], rbf["curves"], {}
+    if "poly" in cfg.methods or (rc.baseline and "rbf" in cfg.methods):
+        base = pipeline.run_baseline(method_config(cfg, "poly"), data, range(cfg.seeds))
         rows.append(outputs.table_row("polynomial", None, None, base.metrics["gap"][-1],
                                       base.returns.mean(1), base.agreement))
         rows[-1]["gap_curve"] = curves["polynomial"] = base.metrics["gap"].mean(1).tolist()
-    ref_row = next(r for r in rows if r["method"] == ref_method and r["k"] == best_k)
+        if "poly" in cfg.methods:
+            rows[-1]["seed_returns"] = base.returns.mean(1).tolist()
+            extra["poly"] = {**base.metrics, "returns": base.returns}
+    for m in (m for m in cfg.methods if m not in ("rbf", "poly")):
+        row, metrics, returns = _sweep_method(cfg, m, data, progress and main)
+        rows.append(row)
+        extra[m] = {**metrics, "returns": returns}
+    return _finish(cfg, data, rows, rbf, curves, extra, t0)
+
+
+def _finish(cfg: SweepConfig, data, rows, rbf, curves, extra, t0) -> dict[str, Any]:
+    """Table I, the markdown table and (process 0) the sweep directory; the result of
+    ``sweep``. Without rbf, Table I's bandit entries are None."""
+    rc, confs = cfg.run, configurations(cfg)
+    others = [m for m in cfg.methods if m != "rbf"]
     table_i = {
-        "env": rc.spec.name, "best_k": best_k, "silhouette": float(bres.best_mean),
-        "final_gap": ref_row["gap_mean"], "method": ref_method,
+        "env": rc.spec.name, "best_k": rbf["best_k"], "silhouette": rbf["silhouette"],
+        "final_gap": rbf["final_gap"], "method": rbf["method"],
         "expert_return": data.demos.metadata.get("expert_mean_return"),
-        "bandit": bres.to_dict(), "configurations": len(confs),
+        "bandit": rbf["bandit"], "configurations": len(confs) + cfg.seeds * len(others),
         "devices": len(jax.devices()), "processes": jax.process_count(),
-        "wall_s": round(time.perf_counter() - t0, 1), "irl_wall_s": round(t_irl, 1),
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "irl_wall_s": rbf["irl_wall_s"] and round(rbf["irl_wall_s"], 1),
     }
-    md = outputs.format_markdown(rows, rc, cfg.seeds)
-    if main:  # process 0 alone writes
-        outputs.write_sweep(cfg.out, rows, table_i, metrics, curves, md, {
-            "run": rc.to_dict(), "ks": list(cfg.ks),
-            "width_methods": list(cfg.width_methods), "seeds": cfg.seeds,
-            "chunk_size": cfg.chunk_size, "configurations": [list(c) for c in confs],
-        })
-    return {"rows": rows, "table_i": table_i, "metrics": metrics, "markdown": md}
+    epochs = {m: method_config(cfg, m).epochs for m in others}
+    md = outputs.format_markdown(rows, rc, cfg.seeds, epochs)
+    config = {
+        "run": rc.to_dict(), "ks": list(cfg.ks),
+        "width_methods": list(cfg.width_methods), "seeds": cfg.seeds,
+        "chunk_size": cfg.chunk_size, "configurations": [list(c) for c in confs],
+    }
+    if tuple(cfg.methods) != ("rbf",):  # the default's config.json as it always was
+        config.update(methods=list(cfg.methods), method_epochs=epochs)
+    if distributed.is_main():  # process 0 alone writes
+        outputs.write_sweep(cfg.out, rows, table_i, rbf["metrics"], curves, md, config,
+                            extra)
+    return {"rows": rows, "table_i": table_i, "metrics": rbf["metrics"], "markdown": md,
+            "method_metrics": extra}
 
 
-__all__ = ["SweepConfig", "configurations", "run", "sweep"]
+__all__ = ["SweepConfig", "configurations", "method_config", "run", "sweep"]

@@ -1,6 +1,7 @@
 """``python -m jaxirl.sweep``: K x width methods x seeds in one compiled IRL step.
 
     python -m jaxirl.sweep --env Pendulum-v1 --k 2,3,4,5 --width-methods all --seeds 3
+    python -m jaxirl.sweep --env seals/CartPole-v0 --methods rbf,poly,gail,airl,bc
 
 A thin front end: arguments -> ``SweepConfig`` -> ``jaxirl.runs.sweep``. Every
 configuration (width method x K x seed) becomes one ``IRLState``: centres padded to the
@@ -11,6 +12,16 @@ devices when there are several, in equal chunks of ``--chunk-size`` to bound mem
 The polynomial baseline runs alongside (vmapped over seeds). Then a fresh policy is
 trained on each final reward (the same compiled step, frozen) and evaluated in the
 original environment.
+
+``--methods`` (default ``rbf``, the above) adds the other methods of ``python -m
+jaxirl.train --method`` (``jaxirl.methods``): ``poly`` the polynomial row (run even
+with ``--no-baseline``), and ``gail``, ``airl``, ``bc`` a row each, their ``--seeds``
+seeds stacked through the method's step in one ``run_epochs`` and scored as
+``jaxirl.train`` scores them (fresh PPO on AIRL's ``g``; GAIL's and BC's own policy),
+seed ``s`` as ``python -m jaxirl.train --method M --seed s`` with the same settings
+and ``--demos``; default epochs as ``jaxirl.train``'s (twice the environment's for
+gail and airl). Their rows leave K and the width method empty; per-seed metrics and
+returns are in metrics.npz as ``<method>/<name>``.
 
 Over several processes or hosts (``jaxirl.distributed``): ``--coordinator HOST:PORT
 --num-processes N --process-id I`` in each, ``--distributed auto`` under SLURM's srun
@@ -25,9 +36,9 @@ import os
 import sys
 
 import envs
-from jaxirl import distributed, widths
+from jaxirl import distributed, methods, widths
 from jaxirl.errors import DefaultsHelpFormatter, UserError
-from jaxirl.run_config import RunConfig
+from jaxirl.run_config import METHOD_EPOCH_SCALE, RunConfig
 from jaxirl.runs import SweepConfig, sweep
 
 
@@ -41,12 +52,21 @@ def build_parser() -> argparse.ArgumentParser:
     a("--env", default="Pendulum-v1", help="a registered environment")
     a("--k", default=None,
       help="K values, comma-separated (default: the environment's candidates)")
-    a("--width-methods", default="all", help="comma-separated, or 'all'")
+    a("--methods", default="rbf",
+      help=f"comma-separated, or 'all': {', '.join(methods.METHODS)}. rbf: K x width "
+      "methods x seeds; poly: the polynomial row; gail, airl, bc: one row each over "
+      "--seeds seeds, as python -m jaxirl.train --method trains and scores them")
+    a("--width-methods", default="all", help="rbf's width methods: comma-separated, "
+      "or 'all'")
     a("--seeds", type=int, default=3, help="seeds per configuration")
-    a("--epochs", type=int, help="IRL epochs (default: the environment's)")
+    a("--epochs", type=int, help="IRL epochs (default: the environment's; twice that "
+      "for gail and airl)")
     a("--ppo-updates", type=int,
       help="PPO updates per IRL epoch (default: the environment's)")
     a("--lr", type=float, default=1.0, help="step size of the reward weights")
+    a("--scale-floor", type=float, default=0.0,
+      help="standardised units at least this fraction of the start states' spread "
+      "(see python -m jaxirl.train --help; 0: the expert's own)")
     a("--coverage", type=float, default=0.5,
       help="width floor as a fraction of the nearest-centre distance (0: raw methods)")
     a("--eval-episodes", type=int, default=100,
@@ -78,6 +98,7 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
             env=args.env, demos=args.demos, epochs=args.epochs,
             ppo_updates=args.ppo_updates, eval_episodes=args.eval_episodes,
             baseline=args.baseline, seed=args.seed, lr=args.lr, coverage=args.coverage,
+            scale_floor=args.scale_floor,
             cache_dir=args.cache_dir, absorbing=args.absorbing, out="unused",
         ).resolved()
     except ValueError as e:  # an unknown environment
@@ -88,11 +109,19 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
         raise UserError(
             f"--k must be comma-separated integers, got {args.k!r}"
         ) from None
-    methods = (widths.WIDTH_METHODS if args.width_methods == "all"
-               else tuple(m.strip() for m in args.width_methods.split(",")))
+    wms = (widths.WIDTH_METHODS if args.width_methods == "all"
+           else tuple(m.strip() for m in args.width_methods.split(",")))
+    names = (methods.METHODS if args.methods == "all" else
+             tuple(dict.fromkeys(m.strip() for m in args.methods.split(",") if m.strip())))
+    if not names:
+        raise UserError("--methods names no method")
+    methods.check_methods(names)
+    epochs = {m: rc.epochs if args.epochs is not None  # jaxirl.train's defaults
+              else rc.epochs * METHOD_EPOCH_SCALE.get(m, 1) for m in names if m != "rbf"}
     out = args.out or os.path.join("sweeps", rc.spec.slug)
-    return SweepConfig(run=rc, ks=ks, width_methods=methods, seeds=args.seeds,
-                       chunk_size=args.chunk_size, out=out)
+    return SweepConfig(run=rc, ks=ks, width_methods=wms, seeds=args.seeds,
+                       chunk_size=args.chunk_size, out=out, methods=names,
+                       method_epochs=epochs)
 
 
 def main(argv=None) -> int:
@@ -117,9 +146,14 @@ def main(argv=None) -> int:
         return 0
     print(res["markdown"])
     t = res["table_i"]
-    print(f"Table I: best K {t['best_k']} (bandit), silhouette {t['silhouette']:.4f}, "
-          f"final gap {t['final_gap']:.4f} ({t['method']}); {t['configurations']} "
-          f"configurations on {t['devices']} device(s) in {t['wall_s']:.0f} s")
+    if t["best_k"] is None:  # no rbf in --methods: no bandit, no Table I
+        print(f"{t['configurations']} configurations on {t['devices']} device(s) in "
+              f"{t['wall_s']:.0f} s")
+    else:
+        print(f"Table I: best K {t['best_k']} (bandit), silhouette "
+              f"{t['silhouette']:.4f}, final gap {t['final_gap']:.4f} ({t['method']}); "
+              f"{t['configurations']} configurations on {t['devices']} device(s) in "
+              f"{t['wall_s']:.0f} s")
     print(f"sweep directory: {cfg.out}")
     return 0
 

@@ -47,6 +47,16 @@ expert holding its goal), the median heuristic is 0.01 and the resting cluster's
 such run a mean return of -1630 against -151 with the floor). ``coverage=0`` gives the
 raw definitions above.
 
+Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default 0: off): the
+standardiser's per-coordinate std is raised to at least ``scale_floor`` times the std of
+the environment's start states. A very steady demonstrator (a hand-written CartPole
+controller holds the pole angle within a std of 0.0056 rad, a PPO expert 0.011-0.019)
+otherwise makes kernels so narrow in that coordinate that a fresh learner, which starts
+with a spread of 0.029, finds no reward to climb (README, "Demonstrations from other
+demonstrators": 5 of 5 seeds at the demonstrator's 500 with ``scale_floor=1``, against
+3 of 5 without it and 4 of 5 with 0.5). Not the default: where the expert converges from
+a wide start (a regulation task), the floor blurs the goal it converged to.
+
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
 labels, the intrinsic dimension and the unpadded widths for reports.
@@ -229,6 +239,18 @@ def _padded_params(
         mask=padded(np.ones(k)),
         standardiser=Standardiser(mean=jnp.asarray(mean), std=jnp.asarray(std)),
     )
+
+
+def floored_standardiser(states: np.ndarray, floor_std: np.ndarray) -> Standardiser:
+    """The expert standardiser with each std raised to at least ``floor_std [d]``.
+
+    Equal to ``fit_standardiser(states)`` wherever the expert's own std is larger.
+    """
+    fit = fit_standardiser(states)
+    floor = np.asarray(floor_std, np.float64)
+    if floor.shape != fit.std.shape or not np.all(np.isfinite(floor)):
+        raise UserError(f"floor_std must be finite, shape {fit.std.shape}; got {floor.shape}")
+    return fit._replace(std=np.maximum(fit.std, floor))
 
 
 def init_rbf_info(

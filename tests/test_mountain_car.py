@@ -265,3 +265,26 @@ def test_bad_actions_raise():
         envs.make("MountainCarContinuous-v0").step(s, jnp.float32(0.5))
     with pytest.raises(TypeError, match="float"):
         envs.make("MountainCarContinuous-v0").step(s, jnp.zeros((1,), jnp.int32))
+
+
+@pytest.mark.slow
+def test_absorbing_states_make_a_reward_that_reaches_the_goal(tmp_path):
+    # MountainCarContinuous-v0 ends its episodes at the goal: plain feature matching
+    # gives a reward a fresh policy is paid to loiter for (-87 in 999 steps, README).
+    # With absorbing states (the default here) the expert's short episodes make the
+    # reward's constant negative, and the fresh policy drives to the flag.
+    import json
+
+    from jaxirl import train
+
+    out = tmp_path / "run"
+    rc = train.main(["--env", "MountainCarContinuous-v0", "--demonstrator", "scripted",
+                     "--expert-episodes", "4", "--cache-dir", str(tmp_path / "cache"),
+                     "--no-controls", "--no-baseline", "--eval-episodes", "20",
+                     "--out", str(out), "--quiet"])
+    assert rc == 0
+    row = json.load(open(out / "table_row.json"))
+    live = [json.loads(line)["live"] for line in open(out / "metrics.jsonl")]
+    bias = json.loads(open(out / "metrics.jsonl").readlines()[-1])["reward_params"]["bias"]
+    assert bias < 0 and min(live) < 1.0
+    assert row["returns"]["learned_reward_policy"]["mean"] >= 85.0, row["returns"]

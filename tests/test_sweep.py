@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from jaxirl import pipeline, runs, train, widths
+from jaxirl import methods, pipeline, runs, sweep, train, widths
 from jaxirl.families import RBF
 from jaxirl.run_config import RunConfig, run_keys
 
@@ -60,14 +60,86 @@ def test_chunked_sweep_equals_whole(small_sweep, chunk_size):
     rc = cfg.run
     expert = pipeline.load_data(rc).expert_obs
     machine = pipeline.make_machine(rc, RBF)
+    std = pipeline.reward_standardiser(rc, expert)
     states = pipeline.stack([
-        machine.irl.init(run_keys(s).irl, widths.init_rbf(expert, k, m, s, k_max=3),
+        machine.irl.init(run_keys(s).irl,
+                         widths.init_rbf(expert, k, m, s, k_max=3, standardiser=std),
                          pipeline.run_hparams(rc, m == "learned"))
         for m, k, s in runs.configurations(cfg)
     ])
     _, chunked = pipeline.run_epochs(machine.irl.step, states, expert, rc.epochs,
                                      chunk_size)
     np.testing.assert_allclose(chunked["gap"], res["metrics"]["gap"], rtol=2e-3, atol=1e-6)
+
+
+# ------------------------------------------------------------- --methods
+TINY = ["--epochs", "2", "--ppo-updates", "3", "--eval-episodes", "2", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def methods_sweep(demo_file, tmp_path_factory):
+    # small_sweep's rbf configurations (the same compiled programs) beside poly and bc.
+    out = tmp_path_factory.mktemp("methods")
+    args = ["--env", "CartPole-v1", "--demos", demo_file, "--k", "2,3",
+            "--width-methods", "cluster,learned", "--seeds", "2", "--no-baseline",
+            "--methods", "rbf,poly,bc", "--out", str(out), *TINY]
+    cfg = sweep.config_from_args(sweep.build_parser().parse_args(args))
+    return out, runs.sweep(cfg, progress=False)
+
+
+def test_methods_give_a_row_each_over_every_seed(methods_sweep, small_sweep):
+    out, res = methods_sweep
+    rows = res["rows"]
+    assert [r["method"] for r in rows] == ["cluster"] * 2 + ["learned"] * 2 + [
+        "polynomial", "bc"]
+    for a, b in zip(rows[:4], small_sweep[1]["rows"], strict=True):  # rbf as before
+        assert a["return_mean"] == pytest.approx(b["return_mean"])
+        assert a["gap_mean"] == pytest.approx(b["gap_mean"], rel=1e-5)
+    for r, m in zip(rows[4:], ("poly", "bc"), strict=True):
+        assert r["k"] is None and len(r["seed_returns"]) == 2
+        assert res["method_metrics"][m]["returns"].shape == (2, 2)  # seeds x episodes
+        assert r["return_mean"] == pytest.approx(np.mean(r["seed_returns"]))
+    assert res["method_metrics"]["bc"]["loss"].shape == (2, 2)  # epochs x seeds
+    csv_rows = open(out / "table.csv").read().splitlines()
+    assert csv_rows[-1].startswith("bc,,,,,") and csv_rows[-2].startswith("polynomial,,,")
+    assert "| BC | — | — |" in open(out / "table.md").read()
+    assert json.load(open(out / "config.json"))["methods"] == ["rbf", "poly", "bc"]
+    assert "bc/returns" in np.load(out / "metrics.npz").files
+    assert res["table_i"]["configurations"] == 8 + 2 * 2
+
+
+def test_method_row_equals_single_run(methods_sweep, demo_file, tmp_path):
+    # Seed 1 of the sweep's BC row (both seeds in one vmapped program) against
+    # `jaxirl.train --method bc --seed 1` alone.
+    _, res = methods_sweep
+    out = tmp_path / "bc"
+    assert train.main(["--demos", demo_file, "--method", "bc", "--seed", "1",
+                       "--out", str(out), "--no-controls", *TINY]) == 0
+    row = json.load(open(out / "table_row.json"))
+    ret, sweep_ret = row["returns"]["bc_policy"], res["method_metrics"]["bc"]["returns"]
+    assert ret["mean"] == pytest.approx(sweep_ret[1].mean())
+    assert ret["std"] == pytest.approx(sweep_ret[1].std())
+    single = [json.loads(x) for x in open(out / "metrics.jsonl")]
+    for e, r in enumerate(single):
+        for k in ("loss", "nll", "rollout_return"):
+            np.testing.assert_allclose(res["method_metrics"]["bc"][k][e, 1], r[k],
+                                       rtol=2e-3, atol=1e-5, err_msg=k)
+
+
+def test_methods_argument(demo_file, capsys):
+    # An unknown name: one line naming the valid ones, before any work.
+    assert sweep.main(["--demos", demo_file, "--methods", "rbf,foo", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("error: unknown method 'foo'; valid methods: rbf, poly, gail, airl, "
+                   "bc"), err
+    # 'all', and jaxirl.train's default epochs (twice the environment's for gail, airl).
+    args = sweep.build_parser().parse_args(["--env", "CartPole-v1", "--methods", "all"])
+    cfg = sweep.config_from_args(args)
+    assert cfg.methods == methods.METHODS
+    e = cfg.run.epochs
+    assert cfg.method_epochs == {"poly": e, "gail": 2 * e, "airl": 2 * e, "bc": e}
+    assert runs.method_config(cfg, "gail").epochs == 2 * e
+    assert sweep.config_from_args(sweep.build_parser().parse_args([])).methods == ("rbf",)
 
 
 @pytest.mark.slow

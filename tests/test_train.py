@@ -191,3 +191,22 @@ def test_input_errors_share_one_base():
 
     with pytest.raises(UserError, match="K"):
         checks.check_k(1, 10)
+
+
+@pytest.mark.slow
+def test_a_scripted_demonstrator_on_seals_gives_a_reward_that_transfers(tmp_path):
+    # Issue 13's case: the hand-written state-feedback controller (500, not PPO) holds
+    # the pole within a std of 0.0056 rad. With the start-state scale floor the learned
+    # reward trains a fresh PPO policy to 95% of it (without the floor, the default:
+    # 76% on average over 5 seeds, 10% on the worst; README).
+    from jaxirl import train
+
+    out = tmp_path / "run"
+    rc = train.main(["--env", "seals/CartPole-v0", "--demonstrator", "scripted",
+                     "--scale-floor", "1", "--cache-dir", str(tmp_path / "cache"),
+                     "--no-controls",
+                     "--no-baseline", "--eval-episodes", "20", "--out", str(out),
+                     "--quiet"])
+    assert rc == 0
+    row = json.load(open(out / "table_row.json"))
+    assert row["returns"]["learned_reward_policy"]["mean"] >= 0.95 * 500

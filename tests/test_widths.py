@@ -281,3 +281,23 @@ def test_clustering_and_width_helpers_are_reexported() -> None:
         assert getattr(widths, name) == getattr(width_rules, name)
     assert widths.median_heuristic is width_rules.median_heuristic
     assert set(widths.__all__) <= set(dir(widths))
+
+
+def test_scale_floor_raises_only_the_narrow_coordinates() -> None:
+    # A demonstrator that holds coordinate 1 within 0.005 against a learner that
+    # starts with a spread of 0.03: that coordinate's std is floored, the wide one
+    # keeps the expert's own (bit for bit), and the features see wider kernels.
+    import envs
+    from jaxirl.widths import fit_standardiser, floored_standardiser
+
+    rng = np.random.default_rng(0)
+    x = np.c_[rng.normal(0, 1.0, 500), rng.normal(0, 0.005, 500)]
+    own = fit_standardiser(x)
+    fl = floored_standardiser(x, np.array([0.5, 0.03]))
+    assert fl.std[0] == own.std[0] and fl.std[1] == 0.03
+    np.testing.assert_array_equal(fl.mean, own.mean)
+    with pytest.raises(ValueError, match="floor_std"):
+        floored_standardiser(x, np.array([0.1]))
+    # The start states' spread: CartPole resets uniformly in [-0.05, 0.05] (std 0.0289).
+    np.testing.assert_allclose(envs.start_obs_std("seals/CartPole-v0"), 0.05 / 3**0.5,
+                               rtol=0.05)
