@@ -43,8 +43,14 @@ SEED = 42
 
 
 def _default_demos() -> str:
-    root = os.environ.get("JAXIRL_CACHE") or os.path.expanduser("~/.cache/jaxirl")
-    return os.path.join(root, "experts", "seals-CartPole-v0-seed0-10x500.npz")
+    """The cached seed-0 expert's demonstrations of ``python -m jaxirl.train --env
+    seals/CartPole-v0`` (inside the imitation venv, without jaxirl, --demos is passed)."""
+    try:
+        from jaxirl import pipeline
+        from jaxirl.run_config import RunConfig
+    except ImportError:
+        return ""
+    return pipeline.demos_path(RunConfig(env="seals/CartPole-v0").resolved())
 
 
 def _venv_python(path: str) -> str:
@@ -229,7 +235,8 @@ def main(argv=None) -> int:
         print(f"error: could not set up {args.venv} ({e}); pip must reach the package "
               "registry", file=sys.stderr)
         return 2
-    cmd = [py, os.path.abspath(__file__), "--inner", *(argv or sys.argv[1:])]
+    cmd = [py, os.path.abspath(__file__), "--inner", *(argv or sys.argv[1:]),
+           "--demos", args.demos]  # the venv has no jaxirl to find the default
     return subprocess.run(cmd).returncode
 
 

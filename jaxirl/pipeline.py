@@ -17,7 +17,10 @@ directory and the tables are written by ``jaxirl.outputs``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
+import json
 import os
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -49,11 +52,26 @@ class RunData(NamedTuple):
     expert: Expert  # what the IRL step reads: the states and their live fraction
 
 
+# Bump when the recording of demonstrations changes, so no cache outlives a fix.
+DEMOS_CACHE_VERSION = 2
+
+
 def demos_path(cfg: RunConfig) -> str:
-    """Where the cached expert's demonstrations of ``cfg`` live."""
+    """Where the cached expert's demonstrations of ``cfg`` live.
+
+    The name carries a hash of what made them (the expert's ``PPOConfig`` for the PPO
+    demonstrator, and ``DEMOS_CACHE_VERSION``), so a tuned expert config or a fixed
+    recorder never reuses old demonstrations.
+    """
     who = "" if cfg.demonstrator == "ppo" else f"-{cfg.demonstrator}"
+    made_by = {"version": DEMOS_CACHE_VERSION, "demonstrator": cfg.demonstrator}
+    if cfg.demonstrator == "ppo":
+        made_by["ppo"] = dataclasses.asdict(experts.expert_config(cfg.env))
+    digest = hashlib.sha1(
+        json.dumps(made_by, sort_keys=True, default=str).encode()
+    ).hexdigest()[:8]
     name = (f"{cfg.spec.slug}{who}-seed{cfg.seed}-{cfg.expert_episodes}x"
-            f"{cfg.expert_steps}.npz")
+            f"{cfg.expert_steps}-{digest}.npz")
     return os.path.join(cfg.cache_dir, "experts", name)
 
 

@@ -80,3 +80,21 @@ def test_a_bare_env_object_runs_the_epoch_loop():
     final, metrics = run_epochs(m.step, stack([s]), x, 2)
     assert metrics["gap"].shape == (2, 1) and np.all(np.isfinite(metrics["gap"]))
     assert int(final.epoch[0]) == 2
+
+
+def test_cached_demonstrations_are_keyed_by_what_made_them(tmp_path):
+    # The same environment and seed with another expert PPO config (or demonstrator)
+    # is another cache file; the same config is the same file.
+    import dataclasses
+
+    from envs.pendulum import SPEC
+    from jaxirl import pipeline
+    from jaxirl.run_config import RunConfig
+
+    other = dataclasses.replace(SPEC, ppo={**SPEC.ppo, "num_updates": 7})
+    path = lambda spec, **kw: pipeline.demos_path(  # noqa: E731
+        RunConfig(env=spec, cache_dir=str(tmp_path), **kw).resolved())
+    assert path(SPEC) == path(SPEC)
+    assert path(SPEC) != path(other)
+    assert path(SPEC) != path(SPEC, demonstrator="scripted")
+    assert path(SPEC).startswith(str(tmp_path / "experts" / "Pendulum-v1-seed0-200x200-"))
