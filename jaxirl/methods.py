@@ -52,8 +52,6 @@ from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 from jaxirl import (
     adversarial,
@@ -73,7 +71,6 @@ from jaxirl.families import MLP_REWARD, POLY
 from jaxirl.families import mlp as mlp_family
 from jaxirl.irl import make_irl
 from jaxirl.pipeline import Machine, index, stack
-from jaxirl.reward import reward
 from jaxirl.run_config import RunConfig, run_keys
 from jaxirl.widths import init_poly
 
@@ -277,22 +274,8 @@ def _figures(cfg: RunConfig, history: list[dict], final_params, expert_obs) -> N
     if cfg.method not in ("poly", "airl") or spec.grid_ranges is None:
         return
     to_reward = adversarial.recovered_reward if cfg.method == "airl" else (lambda p: p)
-    obs_slice = spec.obs_slice()[0]
-    grid = obs_slice.shape[:2]
-    flat = jnp.asarray(obs_slice.reshape(-1, obs_slice.shape[-1]))
-    on_flat = jax.jit(lambda p: reward(p, flat))
-    picks = sorted({1, max(1, cfg.epochs // 2), cfg.epochs})
-    on_slice = [
-        np.asarray(on_flat(to_reward(outputs.row_reward_params(history[e - 1],
-                                                              final_params)))).reshape(grid)
-        for e in picks
-    ]
-    plots.plot_reward_progression(spec, on_slice, picks,
-                                  os.path.join(cfg.out, "reward_progression.png"))
-    if spec.state_reward is not None:
-        true_slice = np.asarray(spec.state_reward(flat)).reshape(grid)
-        plots.plot_expert_vs_learned(spec, true_slice, on_slice[-1], expert_obs,
-                                     os.path.join(cfg.out, "expert_vs_learned.png"))
+    outputs.write_reward_figures(cfg.out, spec, cfg.epochs, history, final_params,
+                                 expert_obs, to_reward)
 
 
 def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,

@@ -83,15 +83,27 @@ def write_run_figures(
         np.asarray(init_widths)[:k], np.asarray(history[-1]["widths"])[:k],
         os.path.join(run_dir, "widths.png"), cfg.width_method,
     )
+    write_reward_figures(run_dir, spec, cfg.epochs, history, template, expert_obs)
+
+
+def write_reward_figures(
+    run_dir: str, spec, epochs: int, history: list[dict], template, expert_obs,
+    to_reward=lambda p: p,
+) -> None:
+    """Where the spec has a grid: the learned reward on its slice at three epochs
+    (``reward_progression.png``) and, with a state reward, against the true one
+    (``expert_vs_learned.png``). ``to_reward`` maps an epoch's stored parameters (shaped
+    like ``template``) to the reward's (AIRL: its state reward ``g``)."""
     if spec.grid_ranges is None:  # nothing to draw the reward on
         return
     obs_slice = spec.obs_slice()[0]
     grid = obs_slice.shape[:2]
     flat = jnp.asarray(obs_slice.reshape(-1, obs_slice.shape[-1]))
     on_flat = jax.jit(lambda p: reward(p, flat))
-    picks = sorted({1, max(1, cfg.epochs // 2), cfg.epochs})
+    picks = sorted({1, max(1, epochs // 2), epochs})
     on_slice = [
-        np.asarray(on_flat(row_reward_params(history[e - 1], template))).reshape(grid)
+        np.asarray(on_flat(to_reward(row_reward_params(history[e - 1], template))))
+        .reshape(grid)
         for e in picks
     ]
     plots.plot_reward_progression(
