@@ -141,6 +141,39 @@ def live_fraction(demos: Demonstrations, horizon: int) -> float:
     return float(lengths.sum() / max(lengths.sum() + absorbed.sum(), 1.0))
 
 
+def supported_states(
+    demos: Demonstrations, margin: float = 2.0, min_episodes: int = 3
+) -> np.ndarray:
+    """``[N]`` mask over ``expert_states``: the states the other episodes support.
+
+    A state of episode ``e`` is supported when every coordinate lies in the range the
+    *other* episodes cover, widened on each side by ``margin`` times that range. An
+    episode that leaves where all the others go (a noisy expert's pole that falls and
+    spins, its cart 38 m away) has its unsupported states masked; what every episode
+    shares (each swing-up of a pendulum, the start transients of a steady controller)
+    is kept. The reward's features are fitted on the supported states only (the
+    standardiser, the bandit's clustering, the centres and widths), so a rare excursion
+    cannot take a centre or stretch the units of the rest; the expert's feature
+    expectation still averages over every state. With fewer than ``min_episodes``
+    episodes every state counts.
+    """
+    obs = expert_states(demos)
+    n_ep = demos.num_episodes
+    if n_ep < min_episodes:
+        return np.ones(len(obs), bool)
+    episode_of = np.repeat(np.arange(n_ep), demos.episode_lengths)
+    lo = np.stack([obs[episode_of == e].min(0) for e in range(n_ep)])
+    hi = np.stack([obs[episode_of == e].max(0) for e in range(n_ep)])
+    mask = np.ones(len(obs), bool)
+    for e in range(n_ep):
+        others = np.arange(n_ep) != e
+        low, high = lo[others].min(0), hi[others].max(0)
+        pad = margin * (high - low)
+        mine = episode_of == e
+        mask[mine] = np.all((obs[mine] >= low - pad) & (obs[mine] <= high + pad), axis=1)
+    return mask
+
+
 def transition_obs_index(demos: Demonstrations) -> np.ndarray:
     """``[N]`` index into ``observations`` of each ``s_t`` (plus one: ``s_{t+1}``)."""
     episode_of = np.repeat(np.arange(demos.num_episodes), demos.episode_lengths)

@@ -174,7 +174,7 @@ def setup(cfg: RunConfig, data: pipeline.RunData,
     seed ``s``'s the same as a run's with ``cfg.seed = s``."""
     if cfg.method == "poly":
         m, expert = pipeline.make_machine(cfg, POLY), data.expert
-        poly, hp = init_poly(data.expert_obs), pipeline.run_hparams(cfg, False)
+        poly, hp = init_poly(data.fit_obs), pipeline.run_hparams(cfg, False)
 
         def init(key):
             return m.irl.init(key, poly, hp)

@@ -158,10 +158,18 @@ def format_summary(row: dict) -> str:
         f"corr(grid)={_num(row['corr_grid'], '{:.3f}')}  EPIC={_num(row['epic'], '{:.3f}')}",
     ]
     if row["corr_grid"] is None and row["epic"] is None:
-        lines.append(
-            f"({row['env']}'s true reward is constant on these states: correlation and "
-            "EPIC are undefined; a fixed-horizon variant makes the reward earn its keep)"
-        )
+        spec = envs.get_spec(row["env"])
+        if spec.state_reward is None and spec.transition_reward is None:
+            lines.append(
+                f"({row['env']}'s spec has no true reward as a function of states or "
+                "transitions to compare with: only the returns above score the reward)"
+            )
+        else:
+            lines.append(
+                f"({row['env']}'s true reward is constant on these states: correlation "
+                "and EPIC are undefined; a fixed-horizon variant makes the reward earn "
+                "its keep)"
+            )
     return "\n".join(lines)
 
 

@@ -50,6 +50,7 @@ class RunData(NamedTuple):
     expert_obs: np.ndarray  # [N, d] float32 pre-step expert states
     transitions: tuple[np.ndarray, np.ndarray, np.ndarray]  # (obs, actions, next_obs)
     expert: Expert  # what the IRL step reads: the states and their live fraction
+    fit_obs: np.ndarray  # [M, d] the states the features are fitted on (supported ones)
 
 
 # Bump when the recording of demonstrations changes, so no cache outlives a fix.
@@ -99,7 +100,8 @@ def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
     transitions = (demo.observations[idx], demo.actions, demo.observations[idx + 1])
     obs = demos.expert_states(demo).astype(np.float32)
     live = np.float32(demos.live_fraction(demo, horizon))
-    return RunData(demo, obs, transitions, Expert(obs, live))
+    fit = obs[demos.supported_states(demo)]
+    return RunData(demo, obs, transitions, Expert(obs, live), fit)
 
 
 def reward_standardiser(cfg: RunConfig, expert_obs: np.ndarray):
@@ -404,7 +406,7 @@ class BaselineResult(NamedTuple):
 def run_baseline(cfg: RunConfig, data: RunData, seeds: Sequence[int]) -> BaselineResult:
     """The same loop with polynomial features, then a fresh policy on each reward."""
     machine = make_machine(cfg, POLY)
-    poly = init_poly(data.expert_obs)
+    poly = init_poly(data.fit_obs)
     hp = run_hparams(cfg, False)
     states = stack([machine.irl.init(run_keys(s).irl, poly, hp) for s in seeds])
     final, metrics = run_epochs(machine.irl.step, states, data.expert, cfg.epochs)

@@ -150,13 +150,13 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     data = pipeline.load_data(cfg, log)
-    validate(cfg, data.expert_obs)
+    validate(cfg, data.fit_obs)
     timings["demos_s"] = time.perf_counter() - t0
     _prepare_dir(cfg, resume)
-    k, k_source, silhouette = _choose_k(cfg, data.expert_obs, timings)
-    init = widths.init_rbf_info(data.expert_obs, k, cfg.width_method, cfg.seed,
+    k, k_source, silhouette = _choose_k(cfg, data.fit_obs, timings)
+    init = widths.init_rbf_info(data.fit_obs, k, cfg.width_method, cfg.seed,
                                 coverage=cfg.coverage,
-                                standardiser=pipeline.reward_standardiser(cfg, data.expert_obs))
+                                standardiser=pipeline.reward_standardiser(cfg, data.fit_obs))
     machine = pipeline.make_machine(cfg, RBF)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
     state = machine.irl.init(run_keys(cfg.seed).irl, init.params, hp)
@@ -280,14 +280,14 @@ def _sweep_rbf(cfg: SweepConfig, data, progress: bool, t0: float) -> dict[str, A
     its rows, metrics, gap curves at the bandit's K and Table I's entries
     (``_RBF_TABLE_I``; ``irl_wall_s`` from ``t0``, the sweep's start)."""
     rc = cfg.run
-    bres = bandit.select_k(data.expert_obs, cfg.ks, rc.bandit_trials, rc.seed)
+    bres = bandit.select_k(data.fit_obs, cfg.ks, rc.bandit_trials, rc.seed)
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, RBF)
     confs = configurations(cfg)
     bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
-        machine.irl.step, _init_states(cfg, machine, data.expert_obs), data.expert,
+        machine.irl.step, _init_states(cfg, machine, data.fit_obs), data.expert,
         rc.epochs, cfg.chunk_size, [tick],
     )
     t_irl = time.perf_counter() - t0
@@ -353,7 +353,7 @@ def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
     rc = cfg.run
     _check(cfg)
     data = distributed.process_0_first(lambda: pipeline.load_data(rc, log))
-    validate(rc, data.expert_obs, ks=cfg.ks, methods=cfg.width_methods)
+    validate(rc, data.fit_obs, ks=cfg.ks, methods=cfg.width_methods)
     distributed.assert_same(data.expert_obs, "demonstrations")
     main = distributed.is_main()
     if main:

@@ -47,6 +47,31 @@ def _raw(demos: dm.Demonstrations) -> dict:
     return arrays
 
 
+def test_supported_states_masks_only_an_excursion_no_other_episode_makes():
+    eps = _episodes(lengths=(50,) * 6, d=3, seed=1)
+    far = eps.observations[2].copy()
+    far[30:, 1] += 40.0  # episode 2 leaves the others' support after step 30
+    eps = eps._replace(observations=[*eps.observations[:2], far, *eps.observations[3:]])
+    demo = dm.from_episodes(eps, {"environment": "CartPole-v1", "seed": 3})
+    mask = dm.supported_states(demo)
+    assert mask.shape == (300,)
+    assert np.array_equal(np.flatnonzero(~mask), np.arange(100 + 30, 150))
+    # the features are fitted on the supported states; the expert's feature
+    # expectation still averages over all of them
+    from jaxirl import pipeline
+
+    data = pipeline.run_data(demo, 50)
+    assert data.fit_obs.shape == (280, 3) and data.expert.obs.shape == (300, 3)
+    # a state just inside the widened range of the others stays
+    assert dm.supported_states(_demos(lengths=(50,) * 6)).all()
+    # too few episodes to tell: every state counts
+    few = dm.from_episodes(
+        eps._replace(**{f: getattr(eps, f)[1:3] for f in eps._fields}),
+        {"environment": "CartPole-v1", "seed": 3},
+    )
+    assert dm.supported_states(few).all()
+
+
 def test_from_episodes_layout():
     eps = _episodes()
     d = dm.from_episodes(eps, {"environment": "CartPole-v1"})
