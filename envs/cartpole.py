@@ -200,7 +200,7 @@ SPEC = EnvSpec(
     # The report's settings (METHOD.md section 5).
     irl=IRLDefaults(
         demo_episodes=10, demo_steps=200, k_candidates=(2, 3), bandit_trials=5,
-        epochs=5, ppo_updates=60,
+        epochs=5, ppo_updates=60, scale_floor=1.0,
     ),
     **_COMMON,
 )
@@ -213,7 +213,7 @@ SEALS_SPEC = EnvSpec(
     state_reward=upright_reward,
     irl=IRLDefaults(
         demo_episodes=10, demo_steps=500, k_candidates=(2, 3), bandit_trials=5,
-        epochs=5, ppo_updates=60,
+        epochs=5, ppo_updates=60, scale_floor=1.0,
     ),
     **_COMMON,
 )

@@ -36,6 +36,9 @@ class IRLDefaults:
       bandit_trials: bandit pulls.
       epochs: IRL epochs.
       ppo_updates: warm-started PPO updates per IRL epoch.
+      scale_floor: the default ``--scale-floor``: the reward's standardised units are
+        at least this fraction of the spread of the start states (0: the expert's own
+        std; see ``jaxirl.widths.floored_standardiser``).
     """
 
     demo_episodes: int
@@ -44,6 +47,7 @@ class IRLDefaults:
     bandit_trials: int
     epochs: int
     ppo_updates: int
+    scale_floor: float = 0.0
 
 
 GENERIC_IRL = IRLDefaults(

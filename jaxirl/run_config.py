@@ -46,7 +46,7 @@ class RunConfig:
     bandit_trials: int | None = None
     width_method: str = "learned"
     coverage: float = 0.5
-    scale_floor: float = 0.0
+    scale_floor: float | None = None  # default: the environment's (IRLDefaults)
     epochs: int | None = None
     ppo_updates: int | None = None
     rollout_envs: int = 32
@@ -79,6 +79,7 @@ class RunConfig:
             "bandit_trials": d.bandit_trials,
             "epochs": d.epochs * METHOD_EPOCH_SCALE.get(self.method, 1),
             "ppo_updates": d.ppo_updates,
+            "scale_floor": d.scale_floor,
             "absorbing": self.spec.terminates,
         }
         cfg = dataclasses.replace(

@@ -64,9 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     a("--ppo-updates", type=int,
       help="PPO updates per IRL epoch (default: the environment's)")
     a("--lr", type=float, default=1.0, help="step size of the reward weights")
-    a("--scale-floor", type=float, default=0.0,
+    a("--scale-floor", type=float,
       help="standardised units at least this fraction of the start states' spread "
-      "(see python -m jaxirl.train --help; 0: the expert's own)")
+      "(see python -m jaxirl.train --help; 0: the expert's own; default: the "
+      "environment's)")
     a("--coverage", type=float, default=0.5,
       help="width floor as a fraction of the nearest-centre distance (0: raw methods)")
     a("--eval-episodes", type=int, default=100,

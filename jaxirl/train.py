@@ -61,10 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     a("--coverage", type=float, default=0.5,
       help="kernel widths are at least this fraction of the distance to the nearest "
       "other centre (0: the raw width methods; see jaxirl.widths)")
-    a("--scale-floor", type=float, default=0.0,
+    a("--scale-floor", type=float,
       help="the reward's standardised units are at least this fraction of the spread "
       "of the environment's start states, per coordinate (a very steady "
-      "demonstrator otherwise gives a needle of a reward; 0: the expert's own std)")
+      "demonstrator otherwise gives a needle of a reward; 0: the expert's own std; "
+      "default: the environment's, 1 on the CartPoles, 0 elsewhere)")
     a("--epochs", type=int, help="IRL epochs (default: the environment's)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started; "
       "default: the environment's)")

@@ -47,15 +47,17 @@ expert holding its goal), the median heuristic is 0.01 and the resting cluster's
 such run a mean return of -1630 against -151 with the floor). ``coverage=0`` gives the
 raw definitions above.
 
-Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default 0: off): the
+Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default the
+environment's ``IRLDefaults.scale_floor``: 1 on the CartPoles, 0 elsewhere): the
 standardiser's per-coordinate std is raised to at least ``scale_floor`` times the std of
 the environment's start states. A very steady demonstrator (a hand-written CartPole
 controller holds the pole angle within a std of 0.0056 rad, a PPO expert 0.011-0.019)
 otherwise makes kernels so narrow in that coordinate that a fresh learner, which starts
 with a spread of 0.029, finds no reward to climb (README, "Demonstrations from other
 demonstrators": 5 of 5 seeds at the demonstrator's 500 with ``scale_floor=1``, against
-3 of 5 without it and 4 of 5 with 0.5). Not the default: where the expert converges from
-a wide start (a regulation task), the floor blurs the goal it converged to.
+3 of 5 without it and 4 of 5 with 0.5). Not a default for every environment: where the
+expert converges from a wide start (a regulation task), the floor blurs the goal it
+converged to.
 
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
