@@ -212,7 +212,8 @@ def format_markdown(rows, rc, seeds, epochs=None) -> str:
     head = (
         f"{rc.spec.name}: {seeds} seeds per configuration, {rc.epochs} IRL epochs{note}; "
         f"return = fresh PPO on the final reward{scored}, true return over "
-        f"{rc.eval_episodes} gymnasium episodes (mean ± std over seeds)\n\n"
+        f"{rc.eval_episodes} {'gymnasium' if rc.spec.gym_id else 'JAX-environment'} "
+        "episodes (mean ± std over seeds)\n\n"
         f"| {'method' if others else 'features'} | width method | K | silhouette | "
         "final gap | return | corr (expert) | corr (grid) | EPIC |\n"
         "|---|---|---|---|---|---|---|---|---|\n"
