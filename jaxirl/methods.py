@@ -122,16 +122,33 @@ def _frozen_overrides(cfg: RunConfig) -> tuple:
     return tuple(sorted(adversarial_ppo(cfg).items()))
 
 
+def gail_reward(cfg: RunConfig) -> str:
+    """GAIL's policy reward for ``cfg``: the logit ``log D - log(1 - D)`` where episodes
+    terminate (``cfg.absorbing``), ``-log(1 - D)`` (the original's) where they do not.
+
+    ``-log(1 - D)`` is positive everywhere, so on a task that ends when it succeeds
+    (Acrobot, the MountainCars) it pays the policy to keep the episode going, the
+    survival bias of Kostrikov et al. (2019); the logit is negative where the
+    discriminator sees the policy, so ending sooner is not a loss in itself (on
+    Acrobot-v1, 3 seeds: 0.528 +- 0.153 normalised with ``-log(1 - D)``, 0.985 +- 0.002
+    with the logit; on CartPole-v1, whose expert survives, the logit still reaches
+    0.992-1.000). On fixed-horizon tasks the original's reward stays (seals/CartPole-v0:
+    500 on every seed)."""
+    return "logit" if cfg.absorbing else "softplus"
+
+
 def adversarial_machine(cfg: RunConfig, kind: str) -> Machine:
-    """The GAIL or AIRL ``Machine`` of ``cfg`` (``adversarial_ppo``); memoised like
-    ``pipeline.make_machine``."""
-    return _adversarial(kind, _frozen_overrides(cfg), *_shapes(cfg))
+    """The GAIL or AIRL ``Machine`` of ``cfg`` (``adversarial_ppo``, ``gail_reward``);
+    memoised like ``pipeline.make_machine``."""
+    return _adversarial(kind, gail_reward(cfg), _frozen_overrides(cfg), *_shapes(cfg))
 
 
 @functools.lru_cache(maxsize=8)
-def _adversarial(kind, overrides, *shapes) -> Machine:
+def _adversarial(kind, reward, overrides, *shapes) -> Machine:
     static = _static(*shapes, **dict(overrides))
-    adv = adversarial.make_adversarial(static, adversarial.AdversarialConfig(kind))
+    adv = adversarial.make_adversarial(
+        static, adversarial.AdversarialConfig(kind, gail_reward=reward)
+    )
     return Machine(adv, static)
 
 

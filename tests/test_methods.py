@@ -251,3 +251,15 @@ def test_gail_reaches_the_expert_on_seals_cartpole(tmp_path):
     row = methods.run(cfg, progress=False)
     r = row["returns"]
     assert r["irl_policy"]["mean"] >= 0.95 * r["expert"]["mean"], r
+
+
+def test_gail_reward_is_the_logit_where_episodes_terminate():
+    # -log(1 - D) > 0 pays for survival on a task that ends when it succeeds: the
+    # logit there, the original's reward on fixed-horizon tasks or with --no-absorbing.
+    def reward_of(**kw):
+        cfg = RunConfig(method="gail", **kw).resolved()
+        return methods.adversarial_machine(cfg, "gail").irl.adv.gail_reward
+
+    assert reward_of(env="Acrobot-v1") == "logit"
+    assert reward_of(env="seals/CartPole-v0") == "softplus"
+    assert reward_of(env="Acrobot-v1", absorbing=False) == "softplus"
