@@ -30,7 +30,8 @@ interpolates): on seals/CartPole-v0 with PPO's discount 0.99, FLAIROx's setting 
 expert; with ``jaxirl.methods``' PPO (discount 0.95) GP-0 cleared 95% on all 12 seeds
 tried. The policy's reward is
 ``-log(1 - D)`` (``softplus(logit)``, the original's) or ``log D - log(1 - D)`` (the
-logit). The discriminator is a function of the learner's current policy's state-action
+logit; ``jaxirl.methods`` picks it where episodes terminate, see ``methods.gail_reward``).
+The discriminator is a function of the learner's current policy's state-action
 distribution, not a reward meant to transfer: GAIL is evaluated by its policy.
 
 AIRL (Fu et al. 2018): ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, ``f(s, s') =
