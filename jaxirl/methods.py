@@ -133,7 +133,11 @@ def gail_reward(cfg: RunConfig) -> str:
     Acrobot-v1, 3 seeds: 0.528 +- 0.153 normalised with ``-log(1 - D)``, 0.985 +- 0.002
     with the logit; on CartPole-v1, whose expert survives, the logit still reaches
     0.992-1.000). On fixed-horizon tasks the original's reward stays (seals/CartPole-v0:
-    500 on every seed)."""
+    500 on every seed). Neither sign suits every terminating task: on
+    brax/inverted_pendulum, whose expert never falls, the logit does worse (0.224 against
+    0.611 normalised over 3 seeds; ``--no-absorbing`` gives the original). DAC's
+    discriminator over absorbing states, which would learn the value of ending, is not
+    built."""
     return "logit" if cfg.absorbing else "softplus"
 
 
