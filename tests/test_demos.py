@@ -62,7 +62,7 @@ def test_supported_states_masks_only_an_excursion_no_other_episode_makes():
 
     data = pipeline.run_data(demo, 50)
     assert data.fit_obs.shape == (280, 3) and data.expert.obs.shape == (300, 3)
-    # a state just inside the widened range of the others stays
+    # episodes drawn from one distribution lose no state
     assert dm.supported_states(_demos(lengths=(50,) * 6)).all()
     # too few episodes to tell: every state counts
     few = dm.from_episodes(
