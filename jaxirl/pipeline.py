@@ -336,6 +336,13 @@ def control_rewards(learned, key):
 
 
 # -------------------------------------------------------------------- evaluation
+@functools.lru_cache(maxsize=16)
+def _greedy_policy(env, ppo_cfg) -> Callable:
+    """The jitted greedy policy of ``env`` and ``ppo_cfg``: one function for every
+    evaluation of a process, so it is traced once a shape."""
+    return jax.jit(ppo.make_policy(env, ppo_cfg, True))
+
+
 def evaluate_policies(machine: Machine, ppo_states, episodes: int, role: str) -> np.ndarray:
     """Returns ``[N, episodes]`` of stacked greedy policies in the gymnasium original.
 
@@ -345,7 +352,7 @@ def evaluate_policies(machine: Machine, ppo_states, episodes: int, role: str) ->
     gets all returns.
     """
     static = machine.static
-    fn = jax.jit(ppo.make_policy(static.env_name, static.ppo, True))
+    fn = _greedy_policy(static.env_name, static.ppo)
     # Sliced on the host (no per-leaf compiles), then put on the device once per policy,
     # not with every call of the episode loop.
     n = int(jax.tree.leaves(ppo_states.params)[0].shape[0])

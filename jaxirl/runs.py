@@ -12,6 +12,7 @@ import dataclasses
 import os
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import jax
@@ -86,16 +87,41 @@ def _train_irl(cfg, machine, state, expert, progress, log):
     return final, history
 
 
-def _evaluate(cfg, machine, final, data, control_rewards=None) -> dict[str, Any]:
+def _now(fn: Callable[[], Any]) -> Future:
+    """``fn()`` run at once, as a finished ``Future``."""
+    f: Future = Future()
+    f.set_result(fn())
+    return f
+
+
+def _host_worker() -> ThreadPoolExecutor | None:
+    """One worker thread for the gymnasium episodes, which then run while the device
+    trains the next policy (XLA releases the GIL); None with several processes, whose
+    collectives must keep one order."""
+    return ThreadPoolExecutor(1, "jaxirl-eval") if jax.process_count() == 1 else None
+
+
+def _resolved(returns: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.result() if isinstance(v, Future) else v for k, v in returns.items()}
+
+
+def _evaluate(cfg, machine, final, data, control_rewards=None,
+              worker: ThreadPoolExecutor | None = None) -> dict[str, Any]:
     """Every policy's true return: IRL policy, fresh policy, controls.
 
     ``control_rewards(learned, key) -> (constant, random)`` makes the controls'
-    rewards (default ``pipeline.control_rewards``, for linear families)."""
+    rewards (default ``pipeline.control_rewards``, for linear families). Given a
+    ``worker``, each policy's gymnasium episodes run on it while the next policy
+    trains, and the returns are ``Future`` s (``_resolved``); the numbers are the same
+    (every evaluation has its own seeds)."""
     control_rewards = control_rewards or pipeline.control_rewards
     meta = data.demos.metadata
-    ev = lambda st, role: summarise_returns(  # noqa: E731
-        pipeline.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)
-    )
+    submit = worker.submit if worker is not None else _now
+
+    def ev(st, role):
+        return submit(lambda: summarise_returns(
+            pipeline.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)))
+
     rewards = jax.device_get(final.reward_params)
     fresh = pipeline.train_fresh(machine, cfg, rewards, [cfg.seed], data.expert)
     ret = {
@@ -111,10 +137,9 @@ def _evaluate(cfg, machine, final, data, control_rewards=None) -> dict[str, Any]
             st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
                                       data.expert, keys=[keys.control])
             ret[name] = ev(st, "control")
-    ret["random_policy"] = summarise_returns(
-        pipeline.random_policy_returns(cfg, cfg.eval_episodes)
-    )
-    return ret
+    ret["random_policy"] = submit(lambda: summarise_returns(
+        pipeline.random_policy_returns(cfg, cfg.eval_episodes)))
+    return ret if worker is not None else _resolved(ret)
 
 
 def _normalised(returns: dict) -> dict[str, float | None]:
@@ -166,16 +191,25 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     learned = index(jax.device_get(final.reward_params), 0)
     checkpoint.save_reward(cfg.out, learned, {"env": cfg.spec.name,
                                               "width_method": cfg.width_method})
-    t1 = time.perf_counter()
-    returns = _evaluate(cfg, machine, final, data)
-    timings["eval_s"] = time.perf_counter() - t1
-    agreement = pipeline.agreements(cfg, stack([learned]), data)[0]
-    baseline = None
-    if cfg.baseline:
+    worker = _host_worker()
+    try:  # the evaluations' episodes overlap the training that follows them
         t1 = time.perf_counter()
-        baseline = _baseline(cfg, data)
+        returns = _evaluate(cfg, machine, final, data, worker=worker)
+        agreement = pipeline.agreements(cfg, stack([learned]), data)[0]
+        timings["eval_s"] = time.perf_counter() - t1
+        baseline = None
+        if cfg.baseline:
+            t1 = time.perf_counter()
+            baseline = _baseline(cfg, data)
+            timings["baseline_s"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        returns = _resolved(returns)
+        timings["eval_wait_s"] = time.perf_counter() - t1
+    finally:
+        if worker is not None:
+            worker.shutdown(wait=True, cancel_futures=True)
+    if baseline is not None:
         returns["poly_baseline"] = baseline["learned_reward_policy"]
-        timings["baseline_s"] = time.perf_counter() - t1
     timings["total_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     outputs.write_run_figures(

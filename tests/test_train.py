@@ -68,6 +68,22 @@ def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, caps
     assert f(obs).shape == (5,) and np.isfinite(np.asarray(f(obs))).all()
 
 
+def test_evaluations_on_the_worker_thread_give_the_inline_numbers(demo_file, tmp_path,
+                                                                   monkeypatch):
+    # A run plays each policy's gymnasium episodes on a worker thread while the next
+    # policy trains; the returns are those of playing them in turn on the main thread.
+    from jaxirl import runs
+
+    args = [a for a in SMALL if a != "--no-controls"]
+    assert train.main(["--demos", demo_file, "--out", str(tmp_path / "a"), *args]) == 0
+    monkeypatch.setattr(runs, "_host_worker", lambda: None)
+    assert train.main(["--demos", demo_file, "--out", str(tmp_path / "b"), *args]) == 0
+    ta, tb = (json.load(open(tmp_path / d / "table_row.json")) for d in "ab")
+    assert ta["returns"] == tb["returns"]
+    assert list(ta["returns"]) == ["expert", "irl_policy", "learned_reward_policy",
+                                   "constant_control", "random_control", "random_policy"]
+
+
 def test_existing_run_dir_is_not_overwritten(demo_file, tmp_path, capsys):
     out = tmp_path / "r"
     out.mkdir()
