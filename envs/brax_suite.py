@@ -38,10 +38,12 @@ _PPO = {
 # brax's episodes are 1000 steps; demonstrations and IRL rollouts use the first 200.
 # 10 epochs x 30 warm-started updates give the IRL policy and the fresh one the
 # expert's own PPO budget (300 updates): with 5 x 20, even the constant-reward control
-# stops short of surviving 1000 steps on brax/inverted_pendulum.
+# stops short of surviving 1000 steps on brax/inverted_pendulum. GAIL and AIRL keep the
+# expert's discount: with imitation's 0.95 their policies on brax/inverted_pendulum
+# balance for about 100 steps and no longer.
 _IRL = IRLDefaults(
     demo_episodes=10, demo_steps=200, k_candidates=(2, 3, 4, 5, 6, 8), bandit_trials=12,
-    epochs=10, ppo_updates=30,
+    epochs=10, ppo_updates=30, adversarial_gamma=_PPO["default"]["gamma"],
 )
 TIME_LIMIT = 1000
 

@@ -39,6 +39,10 @@ class IRLDefaults:
       scale_floor: the default ``--scale-floor``: the reward's standardised units are
         at least this fraction of the spread of the start states (0: the expert's own
         std; see ``jaxirl.widths.floored_standardiser``).
+      adversarial_gamma: the PPO discount of GAIL and AIRL (``jaxirl.methods.
+        adversarial_ppo``); None: the environment's, capped at 0.95 (imitation's
+        tutorials). A task whose failure comes hundreds of steps after its cause (a
+        balancing task that drifts) needs its own, longer, discount.
     """
 
     demo_episodes: int
@@ -48,6 +52,7 @@ class IRLDefaults:
     epochs: int
     ppo_updates: int
     scale_floor: float = 0.0
+    adversarial_gamma: float | None = None
 
 
 GENERIC_IRL = IRLDefaults(

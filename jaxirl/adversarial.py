@@ -34,11 +34,30 @@ logit; ``jaxirl.methods`` picks it where episodes terminate, see ``methods.gail_
 The discriminator is a function of the learner's current policy's state-action
 distribution, not a reward meant to transfer: GAIL is evaluated by its policy.
 
+Absorbing states (DAC, Kostrikov et al. 2019; ``AdversarialConfig(absorbing=True)``,
+for tasks whose episodes terminate): an episode that terminates enters one absorbing
+state, counted once per termination on each side, as DAC's buffer does. It is a single
+point, so its discriminator value is not fitted by gradient steps but set to its
+optimum, the log ratio of the two sides' absorbing frequencies (``absorbing_logit``,
+with half a pseudo-count each side), after every round; the policy's frequency counts
+every rollout of the run so far, as DAC's replay buffer keeps them (with the last
+round's alone, a policy that stops falling sees the absorbing state's value drift
+back to even, and falling pays again). The reward the policy sees is
+then ``r(s, a) - r(abs)``: the absorbing state earns 0 (PPO's terminal value) and
+every live step its reward relative to it, which shifts every infinite-horizon return
+by the same constant and so keeps the optimal policy. An expert that ends its episodes
+(Acrobot's swing-up) makes ending pay; one that never falls (a balancing task) makes
+falling cost, without fixing the sign of the reward in advance.
+
 AIRL (Fu et al. 2018): ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, ``f(s, s') =
 g(s) + gamma (1 - terminated) h(s') - h(s)``, so ``logit D = f - log pi(a|s)``; the
 policy's reward is ``log D - log(1 - D) = f - log pi``. ``g`` is state-only (a
 ``jaxirl.families.mlp.MLPParams``), so it is a reward of the harness's kind: a fresh
 policy is trained on it and it is compared with the true reward like any learned one.
+With absorbing states ``h`` is 0 there and ``g`` at the absorbing state is its logit
+above (``log pi = 0``: there is nothing to choose); the recovered reward is
+``g - g(abs)`` (``recovered_reward``), so ending an episode is worth 0 to the fresh
+policy, as PPO has it.
 
 The PPO round mirrors ``jaxirl.ppo.train``'s update with one difference: the reward is
 computed from whole transitions ``(s, a, s', log pi)``, where ``make_ppo``'s injected
@@ -119,6 +138,9 @@ class AdversarialConfig:
       gail_reward: GAIL's policy reward, ``"softplus"`` (``-log(1 - D)``) or
         ``"logit"`` (``log D - log(1 - D)``).
       shaping_gamma: AIRL's ``gamma`` in ``f``; None: PPO's discount.
+      absorbing: treat termination as entering an absorbing state whose
+        discriminator value is learned from how often each side reaches it (see the
+        module docstring); False: the absorbing state is worth 0 to the policy.
     """
 
     kind: str = "gail"
@@ -127,6 +149,7 @@ class AdversarialConfig:
     disc_batch: int = 512
     gail_reward: str = "softplus"
     shaping_gamma: float | None = None
+    absorbing: bool = False
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -174,11 +197,14 @@ class GAILParams(NamedTuple):
       obs_norm: expert state standardiser ``[d]``.
       act_norm: expert action standardiser ``[A]`` (continuous), or the identity over
         the ``A`` one-hot slots (discrete).
+      absorbing: ``[]`` the logit of ``D`` at the absorbing state (0 and unused
+        without absorbing states).
     """
 
     net: Any
     obs_norm: Standardiser
     act_norm: Standardiser
+    absorbing: jax.Array
 
 
 class AIRLParams(NamedTuple):
@@ -188,10 +214,13 @@ class AIRLParams(NamedTuple):
       g: ``MLPParams`` (``g(s)``, the recovered reward; carries the standardiser).
       h: Linen params of the potential ``h(s)`` (an ``MLP`` on ``z(s)``, same
         standardiser).
+      absorbing: ``[]`` ``g`` at the absorbing state (0 and unused without absorbing
+        states; ``h`` is 0 there).
     """
 
     g: mlp.MLPParams
     h: Any
+    absorbing: jax.Array
 
 
 def _z(std: Standardiser, x: jax.Array) -> jax.Array:
@@ -255,9 +284,34 @@ def airl_terms(params: AIRLParams, obs: jax.Array, next_obs: jax.Array):
     return g_s, h_s, h_next
 
 
+def absorbing_logit(n_expert, t_expert, n_policy, t_policy) -> jax.Array:
+    """The optimal discriminator logit at the absorbing state (``[]``).
+
+    Each side's absorbing frequency is its terminations over its transitions plus
+    terminations, ``(t + 1/2) / (n + t + 1)`` with half a pseudo-count, and the logit is
+    the log ratio of the expert's to the policy's: the value binary cross entropy is
+    minimal at for a single point seen with those frequencies.
+
+    Args:
+      n_expert, t_expert: the expert's transitions and terminations.
+      n_policy, t_policy: the rollout's.
+    """
+    def log_freq(n, t):
+        n, t = jnp.asarray(n, jnp.float32), jnp.asarray(t, jnp.float32)
+        return jnp.log(t + 0.5) - jnp.log(n + t + 1.0)
+
+    return log_freq(n_expert, t_expert) - log_freq(n_policy, t_policy)
+
+
 def recovered_reward(params: AIRLParams) -> mlp.MLPParams:
-    """AIRL's state reward ``g`` (a ``jaxirl.families.mlp`` reward)."""
-    return params.g
+    """AIRL's state reward ``g - g(abs)`` (a ``jaxirl.families.mlp`` reward; ``g``
+    itself without absorbing states, where ``params.absorbing`` is 0): the head's bias
+    is shifted so that ending an episode is worth 0, as it is to PPO."""
+    net = params.g.net
+    head = f"Dense_{len(mlp.layer_sizes(net)) - 1}"
+    layers = dict(net["params"])
+    layers[head] = dict(layers[head], bias=layers[head]["bias"] - params.absorbing)
+    return params.g._replace(net={"params": layers})
 
 
 # --------------------------------------------------------------------------- state
@@ -271,6 +325,8 @@ class AdversarialState(NamedTuple):
       hparams: ``AdversarialHparams``.
       key: PRNG key for the next epoch.
       epoch: ``[]`` int32 epochs done.
+      policy_counts: ``[2]`` float32, the rollout transitions and terminations seen so
+        far (the policy's absorbing frequency, with absorbing states).
     """
 
     reward_params: Any
@@ -279,6 +335,7 @@ class AdversarialState(NamedTuple):
     hparams: AdversarialHparams
     key: PRNGKey
     epoch: jax.Array
+    policy_counts: jax.Array
 
 
 class _Batch(NamedTuple):
@@ -318,7 +375,8 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
       init), ``init(key, params, hparams) -> AdversarialState``, ``step(state, expert)
       -> (state, metrics)`` where metrics hold ``disc_loss``, ``bce``,
       ``grad_penalty``, ``expert_d`` and ``policy_d`` (mean ``D`` on expert and rollout
-      transitions), ``disc_accuracy``, ``reward`` (mean policy reward), all means over
+      transitions), ``disc_accuracy``, ``reward`` (mean policy reward),
+      ``absorbing_logit`` (``D``'s logit at the absorbing state), all means over
       the epoch's rounds, ``ppo_return`` (the last update's training episodes),
       ``rollout_return`` (as in ``make_irl``), ``reward_params`` (after the epoch);
       and ``policy_reward(params, batch)`` the reward PPO optimises.
@@ -344,6 +402,7 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
             return AIRLParams(
                 g=mlp.init_params(k1, std, adv.hidden_sizes),
                 h=mlp.init_mlp(k2, std.mean.shape[-1], adv.hidden_sizes),
+                absorbing=jnp.zeros((), jnp.float32),
             )
         if discrete:
             act = Standardiser(jnp.zeros((n_actions,)), jnp.ones((n_actions,)))
@@ -354,7 +413,7 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
                                jnp.asarray(a.std, jnp.float32))
         n_act = n_actions if discrete else act.mean.shape[-1]
         net = mlp.init_mlp(k1, std.mean.shape[-1] + n_act, adv.hidden_sizes)
-        return GAILParams(net, std, act)
+        return GAILParams(net, std, act, jnp.zeros((), jnp.float32))
 
     def init(key: PRNGKey, params, hp: AdversarialHparams) -> AdversarialState:
         k_ppo, key = jax.random.split(key)
@@ -365,6 +424,7 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
             hparams=hp,
             key=key,
             epoch=jnp.zeros((), jnp.int32),
+            policy_counts=jnp.zeros((2,), jnp.float32),
         )
 
     def logits(params, b: _Batch) -> jax.Array:
@@ -374,11 +434,16 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
         g_s, h_s, h_next = airl_terms(params, b.obs, b.next_obs)
         return airl_logits(g_s, h_s, h_next, b.terminated, b.logp, gamma)
 
-    def policy_reward(params, b: _Batch) -> jax.Array:
-        lg = logits(params, b)
+    def reward_of_logit(lg):
         if adv.kind == "gail" and adv.gail_reward == "softplus":
             return jax.nn.softplus(lg)  # -log(1 - D)
         return lg  # log D - log(1 - D)
+
+    def policy_reward(params, b: _Batch) -> jax.Array:
+        r = reward_of_logit(logits(params, b))
+        if adv.absorbing:  # relative to the absorbing state's, which PPO counts as 0
+            r = r - reward_of_logit(params.absorbing)
+        return r
 
     def disc_loss(params, hp, e: _Batch, p: _Batch, alpha):
         le, lp = logits(params, e), logits(params, p)
@@ -430,7 +495,7 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
 
     def ppo_round(carry, k_disc):
         # one round: rollout, discriminator steps on it, PPO update on its reward
-        ps, params, opt_state, hp, expert = carry
+        ps, params, opt_state, hp, expert, counts = carry
         key, k_roll, k_epochs = jax.random.split(ps.key, 3)
         pp = ps.policy_params
         env_state, traj = collect(env_step, pp, ps.env_state, k_roll, pcfg.num_steps)
@@ -443,6 +508,12 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
         policy = jax.lax.stop_gradient(policy)
         params, opt_state, d_aux = train_disc(params, opt_state, hp, pp, expert, policy,
                                               k_disc)
+        counts = counts + jnp.stack([jnp.float32(pcfg.batch_size),
+                                     policy.terminated.sum()])
+        if adv.absorbing:
+            params = params._replace(absorbing=absorbing_logit(
+                expert.obs.shape[0], expert.terminated.sum(), counts[0], counts[1]))
+        d_aux["absorbing_logit"] = params.absorbing
         reward = jax.lax.stop_gradient(policy_reward(params, policy)).reshape(
             traj.true_reward.shape
         )
@@ -469,21 +540,21 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
         )
         m = _metrics(pcfg, aux, traj, reward, ps.update_step)
         m.update(d_aux)
-        return (new_ps, params, opt_state, hp, expert), m
+        return (new_ps, params, opt_state, hp, expert, counts), m
 
     def step(state: AdversarialState, expert: ExpertData):
         key, k_rounds, k_roll = jax.random.split(state.key, 3)
         expert = ExpertData(*(jnp.asarray(x) for x in expert))
         carry = (state.ppo_state, state.reward_params, state.opt_state, state.hparams,
-                 expert)
-        (ps, params, opt_state, _, _), m = jax.lax.scan(
+                 expert, state.policy_counts)
+        (ps, params, opt_state, _, _, counts), m = jax.lax.scan(
             ppo_round, carry, jax.random.split(k_rounds, pcfg.num_updates)
         )
         traj = jax.lax.stop_gradient(roll(ps, k_roll))
         weights = first_episode_weights(traj)
         n_eps = jnp.maximum(weights[0].size, 1)
         keys = ("disc_loss", "bce", "grad_penalty", "expert_d", "policy_d",
-                "disc_accuracy", "reward")
+                "disc_accuracy", "reward", "absorbing_logit")
         metrics = {k: m[k].mean() for k in keys}
         metrics.update(
             rollout_return=(traj.reward * weights).sum() / n_eps,
@@ -492,7 +563,7 @@ def make_adversarial(cfg: StaticConfig, adv: AdversarialConfig) -> Adversarial:
         )
         new_state = state._replace(
             reward_params=params, opt_state=opt_state, ppo_state=ps, key=key,
-            epoch=state.epoch + 1,
+            epoch=state.epoch + 1, policy_counts=counts,
         )
         return new_state, metrics
 

@@ -31,7 +31,8 @@ seeds stacked through the same functions (``setup(cfg, data, seeds)``,
 ``scored_returns``), seed ``s`` giving the numbers of a run with ``cfg.seed = s``.
 
 Choices made here: the adversarial methods' PPO is the harness's with return
-normalisation, a discount of at most 0.95 and the learning rate annealed to a tenth
+normalisation, a discount of at most 0.95 (or the environment spec's
+``adversarial_gamma``: 0.995 on brax's) and the learning rate annealed to a tenth
 over the run (``adversarial_ppo``; also for the fresh policy on AIRL's ``g``); without
 normalisation GAIL on seals/CartPole-v0 stalled on most seeds, with the harness's
 discount and constant rate on some. Their default epochs are twice the environment's
@@ -108,11 +109,14 @@ def _shapes(cfg: RunConfig) -> tuple:
 
 def adversarial_ppo(cfg: RunConfig) -> dict:
     """The adversarial methods' overrides of the harness's PPO: return normalisation
-    (a discriminator's reward has no fixed scale), discount at most 0.95 (imitation's
-    GAIL and AIRL tutorials use 0.95), and the learning rate annealed linearly to a
-    tenth over the whole run (``epochs * ppo_updates`` updates), so the policy settles
-    once the discriminator does."""
-    gamma = min(ppo.default_config(cfg.env).gamma, 0.95)
+    (a discriminator's reward has no fixed scale), the discount of the environment's
+    spec (``IRLDefaults.adversarial_gamma``; by default the environment's, at most 0.95,
+    as imitation's GAIL and AIRL tutorials use), and the learning rate annealed
+    linearly to a tenth over the whole run (``epochs * ppo_updates`` updates), so the
+    policy settles once the discriminator does."""
+    gamma = cfg.spec.irl.adversarial_gamma
+    if gamma is None:
+        gamma = min(ppo.default_config(cfg.env).gamma, 0.95)
     return dict(normalize_reward=True, gamma=gamma,
                 anneal_lr=True, anneal_floor=0.1,
                 anneal_horizon=int(cfg.epochs) * int(cfg.ppo_updates))
@@ -124,34 +128,35 @@ def _frozen_overrides(cfg: RunConfig) -> tuple:
 
 def gail_reward(cfg: RunConfig) -> str:
     """GAIL's policy reward for ``cfg``: the logit ``log D - log(1 - D)`` where episodes
-    terminate (``cfg.absorbing``), ``-log(1 - D)`` (the original's) where they do not.
+    terminate (``cfg.absorbing``, which also gives the discriminator its absorbing
+    state, ``AdversarialConfig.absorbing``), ``-log(1 - D)`` (the original's) where
+    they do not.
 
     ``-log(1 - D)`` is positive everywhere, so on a task that ends when it succeeds
     (Acrobot, the MountainCars) it pays the policy to keep the episode going, the
     survival bias of Kostrikov et al. (2019); the logit is negative where the
-    discriminator sees the policy, so ending sooner is not a loss in itself (on
-    Acrobot-v1, 3 seeds: 0.528 +- 0.153 normalised with ``-log(1 - D)``, 0.985 +- 0.002
-    with the logit; on CartPole-v1, whose expert survives, the logit still reaches
-    0.992-1.000). On fixed-horizon tasks the original's reward stays (seals/CartPole-v0:
-    500 on every seed). Neither sign suits every terminating task: on
-    brax/inverted_pendulum, whose expert never falls, the logit does worse (0.224 against
-    0.611 normalised over 3 seeds; ``--no-absorbing`` gives the original). DAC's
-    discriminator over absorbing states, which would learn the value of ending, is not
-    built."""
+    discriminator sees the policy (on Acrobot-v1, 3 seeds: 0.528 +- 0.153 normalised
+    with ``-log(1 - D)``, 0.985 +- 0.002 with the logit). Alone, the logit has the
+    opposite bias where the expert never terminates (brax/inverted_pendulum: 0.224);
+    the absorbing state's learned value, relative to which every step is paid, removes
+    both (see ``jaxirl.adversarial``). On fixed-horizon tasks the original's reward
+    stays (seals/CartPole-v0: 500 on every seed)."""
     return "logit" if cfg.absorbing else "softplus"
 
 
 def adversarial_machine(cfg: RunConfig, kind: str) -> Machine:
     """The GAIL or AIRL ``Machine`` of ``cfg`` (``adversarial_ppo``, ``gail_reward``);
     memoised like ``pipeline.make_machine``."""
-    return _adversarial(kind, gail_reward(cfg), _frozen_overrides(cfg), *_shapes(cfg))
+    return _adversarial(kind, gail_reward(cfg), bool(cfg.absorbing),
+                        _frozen_overrides(cfg), *_shapes(cfg))
 
 
 @functools.lru_cache(maxsize=8)
-def _adversarial(kind, reward, overrides, *shapes) -> Machine:
+def _adversarial(kind, reward, absorbing, overrides, *shapes) -> Machine:
     static = _static(*shapes, **dict(overrides))
     adv = adversarial.make_adversarial(
-        static, adversarial.AdversarialConfig(kind, gail_reward=reward)
+        static, adversarial.AdversarialConfig(kind, gail_reward=reward,
+                                              absorbing=absorbing)
     )
     return Machine(adv, static)
 

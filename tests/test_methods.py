@@ -159,6 +159,61 @@ def test_gail_reward_forms(run_data):
     np.testing.assert_allclose(rs["softplus"], -jnp.log1p(-d), rtol=1e-5)
 
 
+def test_absorbing_logit_on_hand_computed_cases():
+    # Frequencies (t + 1/2) / (n + t + 1): the expert 0 terminations in 99
+    # transitions -> 0.5 / 100; the policy 1 in 98 -> 1.5 / 100: logit log(1/3).
+    np.testing.assert_allclose(adversarial.absorbing_logit(99, 0, 98, 1), np.log(1 / 3),
+                               rtol=1e-6)
+    # An expert that ends its episodes more often than the policy: positive.
+    # 9 in 90 -> 9.5 / 100; 0 in 199 -> 0.5 / 200: log(38).
+    np.testing.assert_allclose(adversarial.absorbing_logit(90, 9, 199, 0), np.log(38.0),
+                               rtol=1e-6)
+
+
+@pytest.mark.parametrize("kind", adversarial.KINDS)
+def test_absorbing_state_value_shifts_the_policy_reward(kind, run_data):
+    # With absorbing states the policy's reward is r(s, a) - r(abs): ending an
+    # episode (PPO's terminal value 0) is worth r(abs) relative to living.
+    static = _static()
+    expert = adversarial.expert_data(run_data)
+    b = adversarial._Batch(jnp.asarray(expert.obs[:6]), jnp.asarray(expert.actions[:6]),
+                           jnp.asarray(expert.next_obs[:6]),
+                           jnp.asarray(expert.terminated[:6]), jnp.full((6,), -0.7))
+    r = {}
+    for absorbing in (False, True):
+        m = adversarial.make_adversarial(static, adversarial.AdversarialConfig(
+            kind, gail_reward="softplus", absorbing=absorbing))
+        params = m.init_params(jax.random.key(0), expert)._replace(
+            absorbing=jnp.float32(-2.0))
+        r[absorbing] = m.policy_reward(params, b)
+    # GAIL's softplus reward of the absorbing logit; AIRL's logit itself.
+    shift = float(jax.nn.softplus(-2.0)) if kind == "gail" else -2.0
+    np.testing.assert_allclose(r[True], r[False] - shift, rtol=1e-5, atol=1e-6)
+    if kind == "airl":  # the fresh policy's reward: g - g(abs)
+        g = adversarial.recovered_reward(params)
+        g_s, _, _ = adversarial.airl_terms(params, b.obs, b.next_obs)
+        np.testing.assert_allclose(jaxirl.reward(g, b.obs), g_s + 2.0, rtol=1e-5)
+
+
+def test_absorbing_epoch_counts_the_policys_terminations(run_data):
+    # CartPole-v1 falls: the state accumulates rollout transitions and terminations
+    # over every round, and the discriminator's absorbing logit is the closed form's.
+    static = _static()
+    expert = adversarial.expert_data(run_data)
+    m = adversarial.make_adversarial(static, adversarial.AdversarialConfig(
+        "gail", disc_steps=1, disc_batch=16, absorbing=True))
+    params = m.init_params(jax.random.key(0), expert)
+    state = m.init(jax.random.key(1), params, adversarial.make_adversarial_hparams())
+    step = jax.jit(m.step)
+    state, _ = step(state, expert)
+    state, metrics = step(state, expert)
+    n, t = np.asarray(state.policy_counts)
+    assert n == 2 * static.ppo.num_updates * static.ppo.batch_size and t >= 1
+    want = adversarial.absorbing_logit(len(expert.obs), expert.terminated.sum(), n, t)
+    np.testing.assert_allclose(state.reward_params.absorbing, want, rtol=1e-5)
+    assert np.isfinite(float(metrics["absorbing_logit"]))
+
+
 def test_mlp_family_saves_loads_and_controls(tmp_path, run_data):
     from jaxirl import checkpoint
     from jaxirl.features import fit_standardiser
