@@ -47,7 +47,12 @@ then ``r(s, a) - r(abs)``: the absorbing state earns 0 (PPO's terminal value) an
 every live step its reward relative to it, which shifts every infinite-horizon return
 by the same constant and so keeps the optimal policy. An expert that ends its episodes
 (Acrobot's swing-up) makes ending pay; one that never falls (a balancing task) makes
-falling cost, without fixing the sign of the reward in advance.
+falling cost, without fixing the sign of the reward in advance. Its limit: the closed
+form is calibrated, the live discriminator is not. Once a policy stops falling, its
+absorbing frequency sinks toward the expert's prior and the logit toward 0, while live
+policy states are still told apart (negative logits), so ending can pay again late in
+a run (AIRL's ``g`` on CartPole-v1, README). DAC's own discriminator, which scores the
+absorbing state with the network, shares the live states' confidence.
 
 AIRL (Fu et al. 2018): ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, ``f(s, s') =
 g(s) + gamma (1 - terminated) h(s') - h(s)``, so ``logit D = f - log pi(a|s)``; the
