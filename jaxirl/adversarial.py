@@ -40,9 +40,8 @@ state, counted once per termination on each side, as DAC's buffer does. It is a 
 point, so its discriminator value is not fitted by gradient steps but set to its
 optimum, the log ratio of the two sides' absorbing frequencies (``absorbing_logit``,
 with half a pseudo-count each side), after every round; the policy's frequency counts
-every rollout of the run so far, as DAC's replay buffer keeps them (with the last
-round's alone, a policy that stops falling sees the absorbing state's value drift
-back to even, and falling pays again). The reward the policy sees is
+every rollout of the run so far, as DAC's replay buffer keeps them. The reward the
+policy sees is
 then ``r(s, a) - r(abs)``: the absorbing state earns 0 (PPO's terminal value) and
 every live step its reward relative to it, which shifts every infinite-horizon return
 by the same constant and so keeps the optimal policy. An expert that ends its episodes
