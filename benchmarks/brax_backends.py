@@ -1,15 +1,18 @@
 """Which brax backend trains fastest on this machine: spring, positional, generalized.
 
     python benchmarks/brax_backends.py [--envs inverted_pendulum,inverted_double_pendulum]
-        [--backends spring,positional,generalized] [--repeats 5] [--eval-episodes 20]
+        [--backends spring,positional,generalized] [--repeats 5] [--seeds 6]
+        [--eval-episodes 20]
 
 Per environment and backend, side by side in one process:
   - env steps/s of a jitted scan of 16 environments x 128 random steps (the PPO
     rollout's shape), median of ``--repeats`` interleaved repeats, compile excluded;
-  - one PPO expert with the environment's default config (``envs/brax_suite.py``):
-    compile and training wall time, and its greedy return over ``--eval-episodes``
-    episodes in the JAX environment.
-Ratios are against the default backend (``envs.brax_suite.DEFAULT_BACKEND``).
+  - ``--seeds`` PPO experts with the environment's default config
+    (``envs/brax_suite.py``), trained at once (vmapped over seeds): compile and
+    training wall time, and each seed's greedy return over ``--eval-episodes`` episodes
+    in the JAX environment, as the mean over seeds and the worst seed. One seed can
+    hide a backend whose physics makes PPO unreliable (spring on inverted_pendulum).
+Ratios are against the environment's default backend (``brax_suite.default_backend``).
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
 from envs import brax_suite  # noqa: E402
@@ -48,15 +53,27 @@ def stepper(name: str):
     return jax.jit(roll).lower(jax.random.key(0)).compile()
 
 
-def train(name: str):
+def train(name: str, seeds: int):
+    """``seeds`` PPO experts of ``name``'s default config, vmapped over seeds 0..n-1:
+    ``(cfg, stacked state, compile s, train s)``."""
     cfg = ppo.default_config(name)
     init, train_fn = ppo.make_ppo(name, cfg)
+    keys = jax.vmap(jax.random.key)(jnp.arange(seeds))
     t0 = time.perf_counter()
-    compiled = jax.jit(lambda k: train_fn(init(k), None)[0]).lower(
-        jax.random.key(0)).compile()
+    compiled = jax.jit(jax.vmap(lambda k: train_fn(init(k), None)[0])).lower(keys).compile()
     t1 = time.perf_counter()
-    state = jax.block_until_ready(compiled(jax.random.key(0)))
+    state = jax.block_until_ready(compiled(keys))
     return cfg, state, t1 - t0, time.perf_counter() - t1
+
+
+def seed_returns(name: str, cfg, state, seeds: int, episodes: int) -> np.ndarray:
+    """``[seeds]`` mean greedy returns over ``episodes`` JAX episodes, one a seed."""
+    out = []
+    for i in range(seeds):
+        one = jax.tree.map(lambda x: x[i], state)
+        policy = ppo.as_numpy_policy(name, cfg, one)
+        out.append(episodes_lib.evaluate_policy(name, policy, episodes, seed=100_000).mean())
+    return np.array(out)
 
 
 def main(argv=None) -> None:
@@ -64,11 +81,13 @@ def main(argv=None) -> None:
     p.add_argument("--envs", default="inverted_pendulum,inverted_double_pendulum")
     p.add_argument("--backends", default=",".join(brax_suite.BACKENDS))
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--seeds", type=int, default=6, help="PPO experts a backend")
     p.add_argument("--eval-episodes", type=int, default=20)
     args = p.parse_args(argv)
     backends = args.backends.split(",")
     print(f"jax {jax.__version__} on {jax.devices()[0].device_kind}, "
-          f"{os.cpu_count()} CPUs; default backend {brax_suite.DEFAULT_BACKEND}")
+          f"{os.cpu_count()} CPUs; default backend {brax_suite.DEFAULT_BACKEND} "
+          f"(per environment: brax_suite.default_backend)")
     for env_name in args.envs.split(","):
         names = {b: f"brax/{env_name}@{b}" for b in backends}
         steppers = {b: stepper(n) for b, n in names.items()}
@@ -80,19 +99,19 @@ def main(argv=None) -> None:
                 times[b].append(time.perf_counter() - t0)
         rows = {}
         for b, n in names.items():
-            cfg, state, compile_s, train_s = train(n)
-            policy = ppo.as_numpy_policy(n, cfg, state)
-            ret = episodes_lib.evaluate_policy(n, policy, args.eval_episodes, seed=100_000)
+            cfg, state, compile_s, train_s = train(n, args.seeds)
+            ret = seed_returns(n, cfg, state, args.seeds, args.eval_episodes)
             rate = NUM_ENVS * NUM_STEPS / statistics.median(times[b])
-            rows[b] = (rate, compile_s, train_s, ret.mean(), ret.std(), cfg.total_steps)
-        ref = rows.get(brax_suite.DEFAULT_BACKEND, next(iter(rows.values())))
-        print(f"\nbrax/{env_name}: PPO expert {ref[5]} steps; steps/s of {NUM_ENVS} envs "
-              f"x {NUM_STEPS} random steps (median of {args.repeats})")
+            rows[b] = (rate, compile_s, train_s, ret, cfg.total_steps)
+        ref = rows.get(brax_suite.default_backend(env_name), next(iter(rows.values())))
+        print(f"\nbrax/{env_name}: {args.seeds} PPO experts of {ref[4]} steps at once; "
+              f"steps/s of {NUM_ENVS} envs x {NUM_STEPS} random steps (median of "
+              f"{args.repeats}); greedy returns over {args.eval_episodes} episodes")
         print(f"{'backend':<12}{'steps/s':>10}{'ratio':>7}{'compile s':>11}{'train s':>9}"
-              f"{'ratio':>7}{'expert return':>20}")
-        for b, (rate, cs, ts, mean, std, _) in rows.items():
+              f"{'ratio':>7}{'mean of seeds':>15}{'worst seed':>12}")
+        for b, (rate, cs, ts, ret, _) in rows.items():
             print(f"{b:<12}{rate:>10.0f}{rate / ref[0]:>7.2f}{cs:>11.1f}{ts:>9.1f}"
-                  f"{ts / ref[2]:>7.2f}{mean:>12.1f} ± {std:<6.1f}")
+                  f"{ts / ref[2]:>7.2f}{ret.mean():>15.1f}{ret.min():>12.1f}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,10 @@ made the first time its name is asked for (``envs.get_spec``) and registered the
 
 The default backend is ``spring``: on the 2-core CPU it steps these environments 2-3x
 faster than ``positional`` and ``generalized`` and its PPO experts train fastest
-(``benchmarks/brax_backends.py``; the figures are in the README).
+(``benchmarks/brax_backends.py``; the figures are in the README). ``inverted_pendulum``
+defaults to ``positional``: with spring's physics PPO's balancing policies drift along
+the slider in growing swings and fall after 600-900 steps on about half of the seeds,
+with positional's every seed balances for all 1000 (``default_backend``).
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ from envs.spec import EnvSpec, IRLDefaults
 PREFIX = "brax/"
 BACKENDS = ("spring", "positional", "generalized")
 DEFAULT_BACKEND = "spring"
+# Where spring holds PPO back (the module docstring; 1.7x the training time, every seed
+# an expert instead of half of them).
+_DEFAULT_BACKENDS = {"inverted_pendulum": "positional"}
 
 # PPO settings (continuous actions, running observation statistics) that make an expert
 # of brax's balancing tasks in under a minute on the CPU (gamma 0.995: with 0.99 the
@@ -52,6 +58,11 @@ def is_brax_name(name: object) -> bool:
     return isinstance(name, str) and name.startswith(PREFIX)
 
 
+def default_backend(env_name: str) -> str:
+    """The backend of ``brax/<env_name>`` without an ``@<backend>``."""
+    return _DEFAULT_BACKENDS.get(env_name, DEFAULT_BACKEND)
+
+
 def parse(name: str) -> tuple[str, str]:
     """``brax/<env>[@<backend>]`` -> ``(env, backend)``.
 
@@ -59,7 +70,7 @@ def parse(name: str) -> tuple[str, str]:
       ValueError: for an environment brax does not have or an unknown backend.
     """
     env_name, _, backend = name[len(PREFIX):].partition("@")
-    backend = backend or DEFAULT_BACKEND
+    backend = backend or default_backend(env_name)
     known = sorted(n for n, cls in brax_envs._envs.items()
                    if cls.__module__.startswith("brax."))  # not the ports registered there
     if env_name not in known:

@@ -54,7 +54,7 @@ class RunData(NamedTuple):
 
 
 # Bump when the recording of demonstrations changes, so no cache outlives a fix.
-DEMOS_CACHE_VERSION = 2
+DEMOS_CACHE_VERSION = 3  # 3: brax/inverted_pendulum defaults to the positional backend
 
 
 def demos_path(cfg: RunConfig) -> str:
