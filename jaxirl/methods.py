@@ -137,11 +137,12 @@ def gail_reward(cfg: RunConfig) -> str:
     survival bias of Kostrikov et al. (2019); the logit is negative where the
     discriminator sees the policy (on Acrobot-v1, 3 seeds: 0.528 +- 0.153 normalised
     with ``-log(1 - D)``, 0.985 +- 0.002 with the logit). Alone, the logit has the
-    opposite bias where the expert never terminates (brax/inverted_pendulum: 0.224).
-    Paying every step relative to the absorbing state's value (see
-    ``jaxirl.adversarial``) lifts that to 0.569, and to 0.899 with brax's own discount;
-    the original reward without absorbing states (``--no-absorbing``) still does
-    better there (1.03). On fixed-horizon tasks the original's reward
+    opposite bias where the expert never terminates (brax/inverted_pendulum with the
+    spring backend: 0.224). Paying every step relative to the absorbing state's value
+    (see ``jaxirl.adversarial``) lifts that to 0.569, and to 0.899 with brax's own
+    discount; the original reward without absorbing states (``--no-absorbing``) still
+    does better there (1.03). With the positional backend, the default there now, the
+    logit scores 0.255, 1.000 and 1.000. On fixed-horizon tasks the original's reward
     stays (seals/CartPole-v0: 500 on every seed)."""
     return "logit" if cfg.absorbing else "softplus"
 
