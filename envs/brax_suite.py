@@ -7,9 +7,10 @@ made the first time its name is asked for (``envs.get_spec``) and registered the
 The default backend is ``spring``: on the 2-core CPU it steps these environments 2-3x
 faster than ``positional`` and ``generalized`` and its PPO experts train fastest
 (``benchmarks/brax_backends.py``; the figures are in the README). ``inverted_pendulum``
-defaults to ``positional``: with spring's physics PPO's balancing policies drift along
-the slider in growing swings and fall after 600-900 steps on about half of the seeds,
-with positional's every seed balances for all 1000 (``default_backend``).
+defaults to ``positional`` (``default_backend``): with spring's physics, PPO's
+balancing policies swing the cart along the slider in growing swings and fall after
+600-900 steps on about half of the seeds; with positional's, every seed balances for
+all 1000.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from envs.spec import EnvSpec, IRLDefaults
 PREFIX = "brax/"
 BACKENDS = ("spring", "positional", "generalized")
 DEFAULT_BACKEND = "spring"
-# Where spring holds PPO back (the module docstring; 1.7x the training time, every seed
+# Where spring holds PPO back (the module docstring; 1.5x the training time, every seed
 # an expert instead of half of them).
 _DEFAULT_BACKENDS = {"inverted_pendulum": "positional"}
 

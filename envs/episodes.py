@@ -9,6 +9,7 @@ paths return the same ``Episodes``, so demonstrations and evaluations read alike
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import jax
@@ -46,6 +47,15 @@ def evaluate_policy(
     return run_episodes(env, policy, episodes, seed).returns
 
 
+@functools.lru_cache(maxsize=32)
+def _batched(spec: EnvSpec) -> tuple[Callable, Callable]:
+    """The jitted batched ``reset`` and ``step`` of ``spec``'s environment: one pair a
+    spec (specs hash by identity), so a process's evaluations compile them once a batch
+    size, not once a call."""
+    base = spec.make()
+    return jax.jit(jax.vmap(base.reset)), jax.jit(jax.vmap(base.step))
+
+
 def run_jax_episodes(
     env: str | EnvSpec,
     policy: Policy,
@@ -57,10 +67,8 @@ def run_jax_episodes(
     jitted step per time step, each env's episode recorded up to its end."""
     spec = get_spec(env)
     limit = max_steps or spec.time_limit
-    base = spec.make()
-    batch = jax.vmap(base.step)
-    step = jax.jit(batch)
-    state = jax.jit(jax.vmap(base.reset))(jax.random.split(jax.random.key(seed), episodes))
+    reset, step = _batched(spec)
+    state = reset(jax.random.split(jax.random.key(seed), episodes))
     obs = [np.asarray(state.obs)]
     acts, rews, terms = [], [], []
     active = np.ones(episodes, bool)

@@ -17,7 +17,6 @@ def test_brax_names_resolve_lazily_with_a_backend():
     env = spec.make()
     assert env.backend == "positional" and not envs.is_discrete(env)
     assert envs.get_spec("brax/inverted_pendulum").make().backend == "positional"
-    assert brax_suite.default_backend("inverted_pendulum") == "positional"
     assert envs.get_spec("brax/inverted_double_pendulum").make().backend == (
         brax_suite.DEFAULT_BACKEND
     )
