@@ -41,12 +41,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from envs import cartpole, pendulum
+from envs import cartpole, deps, pendulum
 
-try:
-    import gymnax
-except ImportError:  # optional
-    gymnax = None
+gymnax = None  # the reference, loaded by main (the ``bench`` extra) unless --no-gymnax
 
 
 def _actions(name, key, batch):
@@ -183,12 +180,21 @@ def timed(exe, seed):
     return time.perf_counter() - t0
 
 
-def main():
+def main(argv=None):
+    global gymnax
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--batch-sizes", default="1,64,1024,4096")
     ap.add_argument("--envs", default="Pendulum-v1,CartPole-v1")
-    args = ap.parse_args()
+    ap.add_argument("--no-gymnax", dest="gymnax", action="store_false",
+                    help="leave out the gymnax column (which needs the bench extra)")
+    args = ap.parse_args(argv)
+    if args.gymnax:
+        try:
+            gymnax = deps.load("gymnax", "gymnax", "benchmarks/envs.py")
+        except deps.DependencyError as e:
+            print(f"error: {e} (or leave it out: --no-gymnax)", file=sys.stderr)
+            return 2
     batches = [int(b) for b in args.batch_sizes.split(",")]
     print(
         f"jax {jax.__version__}, device {jax.devices()[0].device_kind}, "
@@ -250,4 +256,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -9,7 +9,8 @@ Importing ``envs`` (and so ``jaxirl``) runs this first, and it does three things
    otherwise).
 2. **Quiet brax import.** ``brax.envs`` imports MuJoCo's MJX, which prints "Failed to
    import warp" to stdout when the optional warp backend is absent; the import is done
-   here once with stdout redirected (``brax_envs``).
+   here once with stdout redirected (``brax_envs``). If it fails, the error names the
+   installed brax and MuJoCo versions (``envs.deps``).
 
 3. **A persistent compilation cache.** XLA compilation is most of a short run on a
    small CPU, so compiled programs are kept on disk and reused by later processes:
@@ -120,10 +121,19 @@ def disable_compile_cache() -> None:
 
 
 def _import_brax_envs():
-    """``brax.envs``, imported with its MJX message to stdout swallowed."""
-    with contextlib.redirect_stdout(io.StringIO()):
-        from brax import envs
+    """``brax.envs``, imported with its MJX message to stdout swallowed.
 
+    Raises:
+      envs.deps.DependencyError: brax (or the MuJoCo it imports) is missing or broken,
+        naming the installed versions and the install command of the tested set.
+    """
+    from envs import deps
+
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            from brax import envs
+    except Exception as e:  # noqa: BLE001 - an upstream release the bounds let through
+        raise deps.broken("importing brax", ("brax", "mujoco", "mujoco-mjx"), e) from e
     return envs
 
 

@@ -52,6 +52,7 @@ import jax
 import numpy as np
 from jax.experimental import multihost_utils
 
+from envs import deps
 from jaxirl.errors import UserError
 
 T = TypeVar("T")
@@ -159,9 +160,12 @@ def initialize(launch: Launch) -> None:
     Raises:
       UserError: nothing to detect (``--distributed`` outside a cluster), or the
         coordinator could not be reached.
+      envs.deps.DependencyError: ``--distributed mpi4py`` without mpi4py.
     """
     if launch.mode not in ("coordinator", "detect"):
         return
+    if launch.detection == "mpi4py":  # JAX imports it inside initialize
+        deps.load("mpi4py", "mpi4py", "--distributed mpi4py")
     try:
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
     except AttributeError:  # pragma: no cover - a jax without the option

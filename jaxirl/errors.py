@@ -1,7 +1,9 @@
-"""What the commands share at their edge: the error a user's input causes (reported as
-one ``error:`` line) and the ``--help`` formatter."""
+"""What the commands share at their edge: the errors a user can cause (reported as one
+``error:`` line) and the ``--help`` formatter."""
 
 import argparse
+
+from envs.deps import DependencyError
 
 
 class UserError(ValueError):
@@ -13,6 +15,12 @@ class UserError(ValueError):
     bug's ``ValueError`` included, keeps its traceback. A ``ValueError`` subclass, so
     ``except ValueError`` in callers still works.
     """
+
+
+# What a command reports as one ``error:`` line with exit status 2: a bad input, a
+# package that cannot load (``envs.deps``), a file the system refused. Anything else is
+# a bug and keeps its traceback.
+USER_ERRORS = (UserError, DependencyError, OSError)
 
 
 class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):

@@ -29,7 +29,7 @@ import envs
 from envs import episodes as episodes_lib
 from jaxirl import demos as demos_lib
 from jaxirl import ppo
-from jaxirl.errors import UserError
+from jaxirl.errors import USER_ERRORS, UserError
 
 EVAL_EPISODES = 100
 DEMONSTRATORS = ("ppo", "scripted")
@@ -320,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
             out=args.out, steps=args.steps, demonstrator=args.demonstrator,
             action_noise=args.action_noise, obs_noise=args.obs_noise,
         )
-    except (UserError, OSError) as err:
+    except USER_ERRORS as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     m = demos.metadata

@@ -37,7 +37,7 @@ import sys
 
 import envs
 from jaxirl import distributed, methods, widths
-from jaxirl.errors import DefaultsHelpFormatter, UserError
+from jaxirl.errors import USER_ERRORS, DefaultsHelpFormatter, UserError
 from jaxirl.run_config import METHOD_EPOCH_SCALE, RunConfig
 from jaxirl.runs import SweepConfig, sweep
 
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
         distributed.initialize(launch)  # before any JAX computation
         cfg = config_from_args(args)
         res = sweep(cfg, progress=not args.quiet)
-    except (UserError, OSError) as e:  # anything else is a bug: its traceback
+    except USER_ERRORS as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
         return 2
     if not distributed.is_main():

@@ -20,7 +20,7 @@ import sys
 import envs
 from jaxirl import methods, runs
 from jaxirl.methods import METHODS
-from jaxirl.errors import DefaultsHelpFormatter, UserError
+from jaxirl.errors import USER_ERRORS, DefaultsHelpFormatter, UserError
 from jaxirl.run_config import DEFAULT_ENV, RunConfig
 
 
@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ninterrupted; continue with: python -m jaxirl.train --resume {where}",
               file=sys.stderr)
         return 130
-    except (UserError, OSError) as e:  # anything else is a bug: its traceback
+    except USER_ERRORS as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(methods.format_summary(row))

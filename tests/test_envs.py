@@ -9,6 +9,9 @@ import pytest
 
 import envs
 
+# jax.enable_x64 is jax >= 0.8's name; pyproject.toml allows jax 0.6
+enable_x64 = jax.enable_x64 if hasattr(jax, "enable_x64") else jax.experimental.enable_x64
+
 gym_adapter = pytest.importorskip("envs.gymnasium_adapter")
 
 N_STATES = 1000
@@ -163,7 +166,7 @@ def test_acrobot_dynamics_in_float64_equal_gymnasium(book_or_nips):
         gym_env.unwrapped.state = s.copy()
         gym_env.step(int(a))
         want.append(gym_env.unwrapped.state)
-    with jax.enable_x64(True):
+    with enable_x64(True):
         dyn = jax.jit(jax.vmap(lambda s, a: acrobot._dynamics(params, s, a)))
         got = np.asarray(dyn(jnp.asarray(states), jnp.asarray(actions, jnp.int32)))
     assert got.dtype == np.float64

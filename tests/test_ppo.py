@@ -163,11 +163,24 @@ def test_orthogonal_init_matches_flax(shape):
     np.testing.assert_allclose(ours, ref, atol=2e-6)
 
 
+def _jaxprs_in_params(params) -> list:
+    """The sub-jaxprs of an equation's params (``jax.extend.core.jaxprs_in_params``
+    from jax 0.10 on; pyproject.toml allows jax 0.6)."""
+    out = []
+    for v in params.values():
+        for x in v if isinstance(v, (tuple, list)) else (v,):
+            if isinstance(x, jex_core.ClosedJaxpr):
+                out.append(x.jaxpr)
+            elif isinstance(x, jex_core.Jaxpr):
+                out.append(x)
+    return out
+
+
 def _primitives(jaxpr) -> set[str]:
     names = set()
     for eqn in jaxpr.eqns:
         names.add(eqn.primitive.name)
-        for sub in jex_core.jaxprs_in_params(eqn.params):
+        for sub in _jaxprs_in_params(eqn.params):
             names |= _primitives(sub)
     return names
 

@@ -25,6 +25,9 @@ from jaxirl.reward import (
     reward,
 )
 
+# jax.enable_x64 is jax >= 0.8's name; pyproject.toml allows jax 0.6
+enable_x64 = jax.enable_x64 if hasattr(jax, "enable_x64") else jax.experimental.enable_x64
+
 K, D = 3, 2
 
 # Jitted once per shape: eager op-by-op dispatch is slow on a shared CPU.
@@ -41,7 +44,7 @@ def total_and_grads(p, s):
 @pytest.fixture
 def x64() -> Iterator[None]:
     """Run a test in float64; the flag is restored afterwards."""
-    with jax.enable_x64(True):
+    with enable_x64(True):
         yield
 
 
