@@ -41,6 +41,7 @@ import hashlib
 import io
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -228,11 +229,13 @@ def launch_local(n: int, module: str, argv: Sequence[str], poll_s: float = 0.2) 
 
     Each child gets ``--coordinator 127.0.0.1:<free port> --num-processes n
     --process-id i`` (``--local-processes`` taken out of ``argv``) and inherits stdout
-    and stderr. Waits for all; as soon as one fails, the others are terminated.
+    and stderr. Waits for all; as soon as one fails, the others are terminated and one
+    ``error:`` line on stderr names the processes that failed and how (``describe``).
 
     Returns:
-      0 if every child succeeded, else the first failing child's exit status
-      (128 + signal for a child killed by a signal).
+      0 if every child succeeded, else the exit status of the process that failed
+      first (128 + signal for a child killed by a signal; of several seen failing
+      at once, one killed by a signal, whose peers fail on the lost connection).
     """
     base = [sys.executable, "-m", module, *strip_option(argv, "--local-processes")]
     address = f"127.0.0.1:{free_port()}"
@@ -248,16 +251,54 @@ def launch_local(n: int, module: str, argv: Sequence[str], poll_s: float = 0.2) 
             ))
         while True:
             codes = [p.poll() for p in procs]
-            failed = [c for c in codes if c not in (None, 0)]
-            if failed:
-                return failed[0] if failed[0] > 0 else 128 - failed[0]
-            if all(c == 0 for c in codes):
-                return 0
+            failed = [(i, c) for i, c in enumerate(codes) if c not in (None, 0)]
+            if failed or all(c == 0 for c in codes):
+                break
             time.sleep(poll_s)
     except KeyboardInterrupt:
         return 130
     finally:
         _stop(procs)
+    if not failed:
+        return 0
+    failed.sort(key=lambda f: f[1] > 0)  # a signal first: the likely cause
+    stopped = "; the others were stopped" if None in codes else ""
+    print(f"error: {describe(failed, n)}{stopped}", file=sys.stderr)  # after theirs
+    code = failed[0][1]
+    return code if code > 0 else 128 - code
+
+
+def describe(failed: Sequence[tuple[int, int]], n: int) -> str:
+    """``"process 1 of 2 was killed by SIGKILL"`` for ``[(1, -9)]`` (``Popen``'s
+    return codes: negative for a signal), several joined by commas."""
+    def one(i, code):
+        if code < 0:
+            try:
+                sig = signal.Signals(-code).name
+            except ValueError:
+                sig = f"signal {-code}"
+            return f"process {i} of {n} was killed by {sig}"
+        return f"process {i} of {n} exited with status {code}"
+
+    return ", ".join(one(i, c) for i, c in failed)
+
+
+# Words of the errors a collective raises when a peer process is gone (gloo's closed
+# connections, the coordination service's missed heartbeats).
+_LOST_PEER = ("gloo", "connection", "peer", "heartbeat", "coordination service",
+              "unavailable", "deadline")
+
+
+def lost_peer(e: Exception) -> str | None:
+    """The one-line error for ``e`` when it is a collective of a multi-process run
+    failing because another process is gone; None for any other error (a bug's
+    traceback stays)."""
+    text = str(e).strip()
+    if jax.process_count() < 2 or not any(w in text.lower() for w in _LOST_PEER):
+        return None
+    first = text.splitlines()[0][:300] if text else type(e).__name__
+    return (f"process {jax.process_index()} of {jax.process_count()} lost another "
+            f"process of the run ({first})")
 
 
 def _stop(procs: Sequence[subprocess.Popen], grace_s: float = 10.0) -> None:
@@ -486,6 +527,6 @@ def process_0_first(fn: Callable[[], T]) -> T:
 __all__ = [
     "Launch", "add_arguments", "allgather_bytes", "assert_same", "fetch", "free_port",
     "gather_list", "gather_rows", "initialize", "is_main", "launch_from_args",
-    "launch_local", "owned_rows", "process_0_first", "put", "rows_on_host",
+    "launch_local", "lost_peer", "owned_rows", "process_0_first", "put", "rows_on_host",
     "strip_option",
 ]

@@ -35,6 +35,8 @@ import argparse
 import os
 import sys
 
+import jax
+
 import envs
 from jaxirl import distributed, methods, widths
 from jaxirl.errors import USER_ERRORS, DefaultsHelpFormatter, UserError
@@ -142,6 +144,11 @@ def main(argv=None) -> int:
         res = sweep(cfg, progress=not args.quiet)
     except USER_ERRORS as e:  # anything else is a bug: its traceback
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except jax.errors.JaxRuntimeError as e:  # another process of the run died
+        if (lost := distributed.lost_peer(e)) is None:
+            raise
+        print(f"error: {lost}", file=sys.stderr)
         return 2
     if not distributed.is_main():
         return 0

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -101,8 +102,8 @@ if "--fail" in sys.argv:
 """
 
 
-def test_launcher_passes_the_process_options_and_forwards_a_failure(tmp_path,
-                                                                     monkeypatch):
+def test_launcher_passes_the_process_options_and_forwards_a_failure(
+        tmp_path, monkeypatch, capfd):
     (tmp_path / "fake_child.py").write_text(CHILD)
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))
     log = str(tmp_path / "argv")
@@ -116,8 +117,47 @@ def test_launcher_passes_the_process_options_and_forwards_a_failure(tmp_path,
         assert got[got.index("--coordinator") + 1].startswith("127.0.0.1:")
     # Child 1 exits 3 at once: its status comes back, and child 0 (asleep) is stopped.
     t0 = time.perf_counter()
+    capfd.readouterr()
     assert distributed.launch_local(2, "fake_child", [*argv, "--fail"]) == 3
     assert time.perf_counter() - t0 < 60
+    assert capfd.readouterr().err == ("error: process 1 of 2 exited with status 3; "
+                                      "the others were stopped\n")
+
+
+KILLED_CHILD = """
+import os, signal, sys, time
+i = int(sys.argv[sys.argv.index("--process-id") + 1])
+if i == 1:
+    time.sleep(0.5)
+    os.kill(os.getpid(), signal.SIGKILL)
+time.sleep(300)
+"""
+
+
+def test_the_launcher_names_a_killed_process(tmp_path, monkeypatch, capfd):
+    (tmp_path / "killed_child.py").write_text(KILLED_CHILD)
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    code = distributed.launch_local(2, "killed_child", ["--local-processes", "2"])
+    assert code == 128 + signal.SIGKILL
+    assert capfd.readouterr().err == ("error: process 1 of 2 was killed by SIGKILL; "
+                                      "the others were stopped\n")
+
+
+def test_a_survivor_names_the_lost_peer_in_one_line(monkeypatch):
+    # What a process of a --local-processes sweep raised inside a collective once
+    # process 1 was killed (SIGKILL).
+    gloo = RuntimeError("UNKNOWN: Gloo AllGather failed: [external/gloo/gloo/transport/"
+                        "tcp/pair.cc:547] Connection closed by peer [127.0.0.1]:12450\n"
+                        "more lines")
+    assert distributed.lost_peer(gloo) is None  # one process: not a lost peer
+    monkeypatch.setattr(distributed.jax, "process_count", lambda: 2)
+    monkeypatch.setattr(distributed.jax, "process_index", lambda: 0)
+    assert distributed.lost_peer(gloo) == (
+        "process 0 of 2 lost another process of the run (UNKNOWN: Gloo AllGather "
+        "failed: [external/gloo/gloo/transport/tcp/pair.cc:547] Connection closed by "
+        "peer [127.0.0.1]:12450)")
+    oom = RuntimeError("RESOURCE_EXHAUSTED: out of memory")
+    assert distributed.lost_peer(oom) is None  # a bug's or the machine's: traceback
 
 
 def test_failing_processes_give_the_exit_status(tmp_path):
