@@ -10,7 +10,8 @@ Importing ``envs`` (and so ``jaxirl``) runs this first, and it does three things
 2. **Quiet brax import.** ``brax.envs`` imports MuJoCo's MJX, which prints "Failed to
    import warp" to stdout when the optional warp backend is absent; the import is done
    here once with stdout redirected (``brax_envs``). If it fails, the error names the
-   installed brax and MuJoCo versions (``envs.deps``).
+   installed brax and MuJoCo versions (``envs.deps``); in a command
+   (``python -m jaxirl.X``) that is one ``error:`` line and exit status 2.
 
 3. **A persistent compilation cache.** XLA compilation is most of a short run on a
    small CPU, so compiled programs are kept on disk and reused by later processes:
@@ -42,6 +43,7 @@ import hashlib
 import io
 import os
 import platform
+import sys
 import warnings
 
 _NAME = "xla_cpu_enable_concurrency_optimized_scheduler"
@@ -120,12 +122,21 @@ def disable_compile_cache() -> None:
     jax.config.update("jax_enable_compilation_cache", False)
 
 
+def _running_a_command() -> bool:
+    """Whether this process is one of the commands (``python -m jaxirl.X``)."""
+    argv = getattr(sys, "orig_argv", [])
+    return "-m" in argv[:-1] and argv[argv.index("-m") + 1].startswith("jaxirl.")
+
+
 def _import_brax_envs():
     """``brax.envs``, imported with its MJX message to stdout swallowed.
 
     Raises:
       envs.deps.DependencyError: brax (or the MuJoCo it imports) is missing or broken,
-        naming the installed versions and the install command of the tested set.
+        naming the installed versions and the install command of the tested set. In
+        one of the commands (``python -m jaxirl.X``), which import this before their
+        ``main`` runs, the message is printed as one ``error:`` line and the process
+        exits with status 2 instead.
     """
     from envs import deps
 
@@ -133,7 +144,11 @@ def _import_brax_envs():
         with contextlib.redirect_stdout(io.StringIO()):
             from brax import envs
     except Exception as e:  # noqa: BLE001 - an upstream release the bounds let through
-        raise deps.broken("importing brax", ("brax", "mujoco", "mujoco-mjx"), e) from e
+        err = deps.broken("importing brax", deps.BRAX_STACK, e)
+        if _running_a_command():
+            print(f"error: {err}", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise err from e
     return envs
 
 

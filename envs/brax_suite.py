@@ -54,9 +54,6 @@ _IRL = IRLDefaults(
     epochs=10, ppo_updates=30, adversarial_gamma=_PPO["default"]["gamma"],
 )
 TIME_LIMIT = 1000
-# What loading a brax environment depends on (pyproject.toml bounds them: brax 0.14
-# reads model fields that MuJoCo 4 removed).
-_MJCF_DEPS = ("brax", "mujoco", "mujoco-mjx")
 
 
 def is_brax_name(name: object) -> bool:
@@ -95,14 +92,16 @@ def brax_spec(name: str) -> EnvSpec:
     env_name, backend = parse(name)
 
     def load(**kwargs):
-        for dist in _MJCF_DEPS:  # brax's MJCF loader reads MuJoCo's model structs
+        for dist in deps.BRAX_STACK:  # brax's MJCF loader reads MuJoCo's model structs
             deps.check(dist, name)
         with warnings.catch_warnings():  # brax's "not actively maintained" notice
             warnings.filterwarnings("ignore", message="Brax System", category=UserWarning)
             try:
                 return brax_envs.get_environment(env_name, backend=backend, **kwargs)
-            except Exception as e:  # noqa: BLE001 - a release the bounds let through
-                raise deps.broken(f"brax's loader of {name}", _MJCF_DEPS, e) from None
+            except (AttributeError, ImportError) as e:  # a name an upstream release
+                # removed, within the bounds (any other error keeps its traceback)
+                raise deps.broken(f"brax's loader of {name}", deps.BRAX_STACK,
+                                  e) from None
 
     build = functools.cache(load)  # loading the system costs a second: once a process
 

@@ -1,15 +1,16 @@
 """The toolkit's third-party packages: the bounds it declares, the versions installed,
 and one ``error:`` line when a part cannot load with what is installed.
 
-The bounds are read from the installed ``jaxirl`` distribution (``pyproject.toml``'s
-dependencies and extras), or from ``pyproject.toml`` itself when the source tree runs
-uninstalled, so they are written in one place. ``requirements/constraints.txt`` pins
-every package to the versions the test suite last passed with.
+The bounds are read from ``pyproject.toml`` beside the package (a source checkout or an
+editable install), else from the installed ``jaxirl`` distribution's metadata, so they
+are written in one place. ``requirements/constraints.txt`` pins every package to the
+versions the whole test suite last passed with (``bash .ci/deps lock``).
 
 - ``check(dist, needed_by)``: the installed ``dist`` is within the declared bounds, or a
   ``DependencyError`` naming the package, the bounds and the installed version.
 - ``load(module, dist, needed_by)``: an optional module, or that error when it is
   missing or broken.
+- ``broken(needed_by, dists, e)``: the error for a third-party loader that failed.
 - ``versions()``: what ``python -m jaxirl.info`` prints.
 
 The commands report a ``DependencyError`` as one ``error:`` line with exit status 2
@@ -24,12 +25,15 @@ import os
 from importlib import metadata
 from types import ModuleType
 
-from packaging.requirements import InvalidRequirement, Requirement
+from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 from packaging.version import InvalidVersion, Version
 
 DIST = "jaxirl"
 CONSTRAINTS = "requirements/constraints.txt"
+# What loading a brax environment reads (brax 0.14's MJCF loader reads MjModel fields
+# that MuJoCo 4 removed: pyproject.toml bounds mujoco below 4).
+BRAX_STACK = ("brax", "mujoco", "mujoco-mjx")
 
 
 class DependencyError(RuntimeError):
@@ -37,59 +41,49 @@ class DependencyError(RuntimeError):
     by the commands as one ``error:`` line, exit status 2."""
 
 
-def install_hint(dist: str | None = None) -> str:
-    """The command that installs the tested set, with ``dist``'s extra where ``dist``
-    is in one (``pip install DIST`` for a package jaxirl does not declare)."""
-    if dist is not None and canonicalize_name(dist) not in declared():
-        return f"pip install {dist}"
-    extra = _extra(dist) if dist is not None else None
-    target = f'".[{extra}]"' if extra else "."
-    return f"pip install -c {CONSTRAINTS} -e {target}"
-
-
-def _pyproject_requirements() -> list[str]:
-    """``pyproject.toml``'s dependencies, extras as ``; extra == "x"`` markers."""
+def _requirements() -> list[tuple[Requirement, str | None]]:
+    """``(requirement, extra or None)`` from ``pyproject.toml`` beside the package,
+    else from the installed distribution's metadata."""
     import tomllib
 
     path = os.path.join(os.path.dirname(os.path.dirname(__file__)), "pyproject.toml")
     try:
         with open(path, "rb") as f:
             project = tomllib.load(f)["project"]
-    except (OSError, KeyError, tomllib.TOMLDecodeError):
+    except (OSError, KeyError, tomllib.TOMLDecodeError):  # an installed wheel
+        project = None
+    if project is not None and project.get("name") == DIST:
+        reqs = [(Requirement(r), None) for r in project.get("dependencies", [])]
+        for extra, items in project.get("optional-dependencies", {}).items():
+            reqs += [(Requirement(r), extra) for r in items]
+        return reqs
+    try:
+        meta = metadata.metadata(DIST)
+    except metadata.PackageNotFoundError:
         return []
-    reqs = list(project.get("dependencies", []))
-    for extra, items in project.get("optional-dependencies", {}).items():
-        reqs += [f'{r}; extra == "{extra}"' for r in items]
+    extras = meta.get_all("Provides-Extra") or []
+    reqs = []
+    for line in meta.get_all("Requires-Dist") or []:
+        req = Requirement(line)
+        if req.marker is None or "extra" not in str(req.marker):
+            reqs.append((req, None))
+        else:
+            extra = next((e for e in extras if req.marker.evaluate({"extra": e})), None)
+            reqs.append((req, extra))
     return reqs
 
 
 @functools.cache
 def declared() -> dict[str, tuple[Requirement, str | None]]:
     """jaxirl's requirements by canonical package name, each with its extra (None for
-    the core dependencies)."""
-    try:
-        lines = metadata.requires(DIST) or []
-    except metadata.PackageNotFoundError:  # the source tree, not installed
-        lines = _pyproject_requirements()
+    the core dependencies); those whose marker excludes this Python are left out."""
     out = {}
-    for line in lines:
-        try:
-            req = Requirement(line)
-        except InvalidRequirement:  # pragma: no cover - metadata pip accepted
+    for req, extra in _requirements():
+        env = {"extra": extra or ""}
+        if req.marker is not None and not req.marker.evaluate(env):
             continue
-        extra = None
-        if req.marker is not None and "extra" in str(req.marker):
-            extra = next((e for e in _extras(line) if req.marker.evaluate(
-                {"extra": e})), None)
         out.setdefault(canonicalize_name(req.name), (req, extra))
     return out
-
-
-def _extras(line: str) -> list[str]:
-    """The extra names a requirement line's marker mentions."""
-    _, _, marker = line.partition(";")
-    parts = marker.replace("'", '"').split('"')
-    return [parts[i] for i in range(1, len(parts), 2)]
 
 
 def installed(dist: str) -> str | None:
@@ -100,18 +94,30 @@ def installed(dist: str) -> str | None:
         return None
 
 
-def wanted(dist: str) -> str:
-    """``dist`` with its declared bounds (``"mujoco>=3.3,<4"``), or the bare name."""
+def bounds(dist: str) -> str:
+    """``dist``'s declared bounds, lower bound first (``">=3.3.0,<4"``; ``""`` for
+    none or an undeclared package)."""
     entry = declared().get(canonicalize_name(dist))
-    if entry is None or not str(entry[0].specifier):
-        return dist
+    if entry is None:
+        return ""
     parts = sorted(map(str, entry[0].specifier), key=lambda s: not s.startswith(">"))
-    return f"{dist}{','.join(parts)}"  # lower bound first
+    return ",".join(parts)
 
 
-def _extra(dist: str) -> str | None:
+def extra_of(dist: str) -> str | None:
+    """The extra that declares ``dist`` (None: a core dependency, or undeclared)."""
     entry = declared().get(canonicalize_name(dist))
     return entry[1] if entry else None
+
+
+def install_hint(dist: str | None = None) -> str:
+    """The command that installs the tested set, with ``dist``'s extra where ``dist``
+    is in one (``pip install DIST`` for a package jaxirl does not declare)."""
+    if dist is not None and canonicalize_name(dist) not in declared():
+        return f"pip install {dist}"
+    extra = extra_of(dist) if dist is not None else None
+    target = f'".[{extra}]"' if extra else "."
+    return f"pip install -c {CONSTRAINTS} -e {target} (in the repository's root)"
 
 
 def satisfied(dist: str) -> bool | None:
@@ -137,13 +143,13 @@ def check(dist: str, needed_by: str) -> None:
     version = installed(dist)
     if version is None:
         raise DependencyError(
-            f"{needed_by} needs {wanted(dist)}, which is not installed; install the "
-            f"tested set: {install_hint(dist)}"
+            f"{needed_by} needs {dist}{bounds(dist)}, which is not installed; install "
+            f"the tested set: {install_hint(dist)}"
         )
     if satisfied(dist) is False:
         raise DependencyError(
-            f"{needed_by} needs {wanted(dist)} (installed: {dist} {version}); install "
-            f"the tested set: {install_hint(dist)}"
+            f"{needed_by} needs {dist}{bounds(dist)} (installed: {dist} {version}); "
+            f"install the tested set: {install_hint(dist)}"
         )
 
 
@@ -152,12 +158,12 @@ def load(module: str, dist: str, needed_by: str) -> ModuleType:
     ``DependencyError`` naming the package, its bounds and the install command."""
     try:
         mod = importlib.import_module(module)
-    except ImportError as e:
+    except Exception as e:  # noqa: BLE001 - missing, or broken by an upstream release
         version = installed(dist)
         why = (f"{dist} {version} does not import ({_first_line(e)})" if version
                else "it is not installed")
         raise DependencyError(
-            f"{needed_by} needs {wanted(dist)}: {why}; install it with "
+            f"{needed_by} needs {dist}{bounds(dist)}: {why}; install it with "
             f"{install_hint(dist)}"
         ) from None
     check(dist, needed_by)
@@ -165,18 +171,30 @@ def load(module: str, dist: str, needed_by: str) -> ModuleType:
 
 
 def _first_line(e: BaseException) -> str:
+    """``"AttributeError: <the message's first line>"``."""
     text = str(e).strip().splitlines()
     return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
 
 
 def broken(needed_by: str, dists: tuple[str, ...], e: BaseException) -> DependencyError:
-    """The error for a third-party loader that failed with ``e`` although every one of
-    ``dists`` is within bounds: which versions were installed, and the tested set."""
+    """The error for a third-party loader that failed with ``e``: which versions of
+    ``dists`` are installed, and the command that installs the tested set."""
     have = ", ".join(f"{d} {installed(d) or 'missing'}" for d in dists)
     return DependencyError(
         f"{needed_by} failed with {have} ({_first_line(e)}); install the tested set: "
         f"{install_hint()}"
     )
+
+
+def pins(path: str) -> dict[str, str]:
+    """A constraints file's ``name==version`` lines by canonical name."""
+    out = {}
+    with open(path) as f:
+        for line in f:
+            name, sep, version = line.split("#", 1)[0].strip().partition("==")
+            if sep:
+                out[canonicalize_name(name)] = version
+    return out
 
 
 # What ``python -m jaxirl.info`` lists first, in this order; every other declared
@@ -189,8 +207,5 @@ def versions() -> list[tuple[str, str | None, str, str | None, bool | None]]:
     """``(package, installed version, declared bounds, its extra, within the bounds)``
     for the packages a bug report needs: ``REPORTED``, then every other declared one."""
     names = list(REPORTED)
-    for name in declared():
-        if name not in names:
-            names.append(name)
-    return [(n, installed(n), wanted(n)[len(n):], _extra(n), satisfied(n))
-            for n in names]
+    names += [n for n in declared() if n not in names]
+    return [(n, installed(n), bounds(n), extra_of(n), satisfied(n)) for n in names]

@@ -229,8 +229,10 @@ def launch_local(n: int, module: str, argv: Sequence[str], poll_s: float = 0.2) 
 
     Each child gets ``--coordinator 127.0.0.1:<free port> --num-processes n
     --process-id i`` (``--local-processes`` taken out of ``argv``) and inherits stdout
-    and stderr. Waits for all; as soon as one fails, the others are terminated and one
-    ``error:`` line on stderr names the processes that failed and how (``describe``).
+    and stderr. Waits for all; as soon as one fails, the others are terminated and,
+    unless the first failure exited with status 2 (a child's own ``error:`` line, a
+    user's input), one ``error:`` line on stderr names the processes that failed and
+    how (``describe``).
 
     Returns:
       0 if every child succeeded, else the exit status of the process that failed
@@ -262,9 +264,10 @@ def launch_local(n: int, module: str, argv: Sequence[str], poll_s: float = 0.2) 
     if not failed:
         return 0
     failed.sort(key=lambda f: f[1] > 0)  # a signal first: the likely cause
-    stopped = "; the others were stopped" if None in codes else ""
-    print(f"error: {describe(failed, n)}{stopped}", file=sys.stderr)  # after theirs
     code = failed[0][1]
+    if code != 2:  # status 2: the child said why in its own error: line
+        stopped = "; the others were stopped" if None in codes else ""
+        print(f"error: {describe(failed, n)}{stopped}", file=sys.stderr)  # after theirs
     return code if code > 0 else 128 - code
 
 
@@ -283,10 +286,9 @@ def describe(failed: Sequence[tuple[int, int]], n: int) -> str:
     return ", ".join(one(i, c) for i, c in failed)
 
 
-# Words of the errors a collective raises when a peer process is gone (gloo's closed
-# connections, the coordination service's missed heartbeats).
-_LOST_PEER = ("gloo", "connection", "peer", "heartbeat", "coordination service",
-              "unavailable", "deadline")
+# Words of the errors a collective raises when a peer process is gone (gloo's
+# "Connection closed by peer", the coordination service's missed heartbeats).
+_LOST_PEER = ("closed by peer", "reset by peer", "heartbeat")
 
 
 def lost_peer(e: Exception) -> str | None:

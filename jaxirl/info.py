@@ -2,8 +2,9 @@
 
 Prints jaxirl's version, Python and the platform, each declared package with its
 installed version and bounds (``envs.deps``; a package outside its bounds is marked),
-and the devices JAX sees. ``--json`` prints the same as one JSON object. Exit status 1
-when a core package is missing or outside its bounds, else 0.
+and the devices JAX sees. ``--json`` prints the same as one JSON object. When a core
+package is missing or outside its bounds, one ``error:`` line on stderr names them and
+the exit status is 1.
 """
 
 from __future__ import annotations
@@ -36,13 +37,15 @@ def report() -> dict:
     }
 
 
-def _core_ok(rep: dict) -> bool:
-    """Every core package (not an extra's) installed and within its bounds."""
-    return all(p["within"] for p in rep["packages"]
-               if p["bounds"] and p["extra"] is None)
+def _core_problems(rep: dict) -> list[str]:
+    """The core packages (not an extra's) missing or outside their bounds."""
+    return [f"{p['name']} {p['installed'] or 'missing'} (needs {p['bounds']})"
+            for p in rep["packages"]
+            if p["bounds"] and p["extra"] is None and not p["within"]]
 
 
 def format_report(rep: dict) -> str:
+    """The report as aligned lines, one a package."""
     lines = [f"jaxirl      {rep['jaxirl']}",
              f"python      {rep['python']} ({rep['platform']})"]
     for p in rep["packages"]:
@@ -57,13 +60,19 @@ def format_report(rep: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command; returns its exit status."""
     p = argparse.ArgumentParser(prog="python -m jaxirl.info",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="one JSON object")
     args = p.parse_args(argv)
     rep = report()
     print(json.dumps(rep, indent=1) if args.json else format_report(rep))
-    return 0 if _core_ok(rep) else 1
+    problems = _core_problems(rep)
+    if problems:
+        print(f"error: outside jaxirl's bounds: {'; '.join(problems)}; install the "
+              f"tested set: {deps.install_hint()}", file=sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Shared fixtures: small CartPole demonstrations made without training an expert."""
 
+import jax
 import pytest
 
 from envs.cartpole import state_feedback
@@ -20,3 +21,13 @@ def demo_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("demos") / "cartpole.npz"
     demos.save_demos(path, d)
     return str(path)
+
+
+@pytest.fixture
+def x64():
+    """Run a test in float64; the flag is restored afterwards."""
+    # jax.enable_x64 is jax >= 0.8's name; pyproject.toml allows jax 0.6
+    enable_x64 = (jax.enable_x64 if hasattr(jax, "enable_x64")
+                  else jax.experimental.enable_x64)
+    with enable_x64(True):
+        yield

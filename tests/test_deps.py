@@ -49,12 +49,7 @@ def test_the_declared_bounds_exclude_mujoco_4():
 
 
 def test_the_constraints_file_pins_what_the_bounds_allow():
-    pins = {}
-    with open(os.path.join(ROOT, deps.CONSTRAINTS)) as f:
-        for line in f:
-            if "==" in line and not line.startswith("#"):
-                name, _, version = line.strip().partition("==")
-                pins[name.lower().replace("_", "-")] = version
+    pins = deps.pins(os.path.join(ROOT, deps.CONSTRAINTS))
     for name, (req, _) in deps.declared().items():
         assert name in pins, name
         assert req.specifier.contains(pins[name], prereleases=True), (name, pins[name])
@@ -75,8 +70,10 @@ def test_a_mujoco_outside_the_bounds_is_one_error_line(monkeypatch, capsys, tmp_
 
 def test_a_missing_mujoco_mjx_is_one_error_line(monkeypatch, fresh_brax_specs):
     fake_version(monkeypatch, mujoco_mjx=None)
-    with pytest.raises(deps.DependencyError, match="needs mujoco-mjx.*not installed"):
+    with pytest.raises(deps.DependencyError) as e:
         registry.get_spec("brax/reacher").make()
+    assert str(e.value).startswith("brax/reacher needs mujoco-mjx>=")
+    assert "which is not installed" in str(e.value) and "\n" not in str(e.value)
 
 
 def test_a_broken_brax_loader_is_one_error_line(monkeypatch, capsys, tmp_path,
@@ -108,12 +105,28 @@ def test_a_brax_that_does_not_import_names_the_versions(monkeypatch):
     assert "import of brax halted" in str(e.value) and INSTALL in str(e.value)
 
 
+def test_a_command_whose_brax_does_not_import_is_one_error_line(tmp_path):
+    # A brax that raises on import (MuJoCo's bindings missing after an in-place
+    # upgrade to 4.x raise ImportError there): the command never reaches its main.
+    (tmp_path / "brax").mkdir()
+    (tmp_path / "brax" / "__init__.py").write_text(
+        "raise ImportError(\"The 'mujoco' package is installed, but its core bindings "
+        "('mujoco-core') are missing\")\n")
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-m", "jaxirl.info"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=300, check=False)
+    line = one_error_line(proc.stderr)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert line.startswith("error: importing brax failed with brax ")
+    assert "(ImportError: The 'mujoco' package is installed" in line and INSTALL in line
+
+
 def test_a_missing_optional_module_names_its_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "gymnax", None)
     with pytest.raises(deps.DependencyError) as e:
         deps.load("gymnax", "gymnax", "benchmarks/envs.py")
     msg = str(e.value)
-    assert msg.startswith(f"benchmarks/envs.py needs {deps.wanted('gymnax')}")
+    assert msg.startswith(f"benchmarks/envs.py needs gymnax{deps.bounds('gymnax')}")
     assert 'pip install -c requirements/constraints.txt -e ".[bench]"' in msg
     # a package jaxirl does not declare: the plain pip command
     monkeypatch.setitem(sys.modules, "mpi4py", None)
@@ -152,7 +165,10 @@ def test_info_prints_the_versions_and_marks_one_outside_its_bounds(monkeypatch, 
     assert mujoco["installed"] == deps.installed("mujoco") and "<4" in mujoco["bounds"]
     fake_version(monkeypatch, mujoco="4.1.0")
     assert info.main([]) == 1
-    assert "mujoco          4.1.0  (needs" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert f"mujoco          4.1.0  (needs {deps.bounds('mujoco')})  OUTSIDE" in out
+    assert one_error_line(err).startswith(
+        f"error: outside jaxirl's bounds: mujoco 4.1.0 (needs {deps.bounds('mujoco')})")
 
 
 def test_ci_runs_the_readme_test_command_through_the_lock():

@@ -9,9 +9,6 @@ import pytest
 
 import envs
 
-# jax.enable_x64 is jax >= 0.8's name; pyproject.toml allows jax 0.6
-enable_x64 = jax.enable_x64 if hasattr(jax, "enable_x64") else jax.experimental.enable_x64
-
 gym_adapter = pytest.importorskip("envs.gymnasium_adapter")
 
 N_STATES = 1000
@@ -142,6 +139,7 @@ def test_acrobot_one_step_parity_wrap_bound_and_goal():
 
 
 @pytest.mark.parametrize("book_or_nips", ["book", "nips"])
+@pytest.mark.usefixtures("x64")
 def test_acrobot_dynamics_in_float64_equal_gymnasium(book_or_nips):
     # In float64 the port's _dynamics is gymnasium's step to rounding (measured: 0.0):
     # the float32 differences above are precision, not a formula. Angles over several
@@ -166,9 +164,8 @@ def test_acrobot_dynamics_in_float64_equal_gymnasium(book_or_nips):
         gym_env.unwrapped.state = s.copy()
         gym_env.step(int(a))
         want.append(gym_env.unwrapped.state)
-    with enable_x64(True):
-        dyn = jax.jit(jax.vmap(lambda s, a: acrobot._dynamics(params, s, a)))
-        got = np.asarray(dyn(jnp.asarray(states), jnp.asarray(actions, jnp.int32)))
+    dyn = jax.jit(jax.vmap(lambda s, a: acrobot._dynamics(params, s, a)))
+    got = np.asarray(dyn(jnp.asarray(states), jnp.asarray(actions, jnp.int32)))
     assert got.dtype == np.float64
     np.testing.assert_allclose(got, np.asarray(want), rtol=1e-12, atol=1e-12)
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import chex
 import flax.linen as nn
 import jax
@@ -25,9 +23,6 @@ from jaxirl.reward import (
     reward,
 )
 
-# jax.enable_x64 is jax >= 0.8's name; pyproject.toml allows jax 0.6
-enable_x64 = jax.enable_x64 if hasattr(jax, "enable_x64") else jax.experimental.enable_x64
-
 K, D = 3, 2
 
 # Jitted once per shape: eager op-by-op dispatch is slow on a shared CPU.
@@ -39,13 +34,6 @@ features_jit = jax.jit(features)
 def total_and_grads(p, s):
     """Sum of rewards and its gradients in params and states."""
     return jax.value_and_grad(lambda pp, ss: reward(pp, ss).sum(), argnums=(0, 1))(p, s)
-
-
-@pytest.fixture
-def x64() -> Iterator[None]:
-    """Run a test in float64; the flag is restored afterwards."""
-    with enable_x64(True):
-        yield
 
 
 def make_rbf(
