@@ -33,6 +33,7 @@ import envs  # noqa: E402
 from envs import brax_suite  # noqa: E402
 from envs import episodes as episodes_lib  # noqa: E402
 from jaxirl import ppo  # noqa: E402
+from jaxirl.evaluation import as_numpy_policy  # noqa: E402
 
 NUM_ENVS, NUM_STEPS = 16, 128
 
@@ -71,7 +72,7 @@ def seed_returns(name: str, cfg, state, seeds: int, episodes: int) -> np.ndarray
     out = []
     for i in range(seeds):
         one = jax.tree.map(lambda x: x[i], state)
-        policy = ppo.as_numpy_policy(name, cfg, one)
+        policy = as_numpy_policy(name, cfg, one)
         out.append(episodes_lib.evaluate_policy(name, policy, episodes, seed=100_000).mean())
     return np.array(out)
 

@@ -5,13 +5,13 @@
                                  [--json results.json]
 
 Each (environment, method, seed) is one ``python -m jaxirl.train --method M --seed S``
-run, in this process (``jaxirl.methods.run``, a temporary run directory, the controls
+run, in this process (``jaxirl.runs.run``, a temporary run directory, the controls
 and the polynomial baseline off): the cached expert of that seed and its
 demonstrations, the method's default epochs, and the true return of the policy the
-method is scored by (``methods.SCORED_POLICY``: the fresh PPO policy on the learned
+method is scored by (its ``Method.scored_policy``: the fresh PPO policy on the learned
 reward for rbf, poly and AIRL, GAIL's own policy, the BC policy) over ``--episodes``
 gymnasium episodes. Normalised return: ``(score - random) / (expert - random)``
-(``pipeline.normalised``) with that seed's expert (its demonstrations' mean return) and
+(``scoring.normalised``) with that seed's expert (its demonstrations' mean return) and
 uniform random actions. The table gives, per method, the mean ± std over seeds of the
 raw and normalised returns, the worst seed's normalised return, and the wall time
 (all seeds together, and per seed; the first seed pays the compilations, the
@@ -34,7 +34,7 @@ os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxirl import methods, pipeline  # noqa: E402
+from jaxirl import methods, runs, scoring  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
 
 
@@ -44,15 +44,15 @@ def run_one(env: str, method: str, seed: int, episodes: int, root: str) -> dict:
                     out=os.path.join(root, f"{env.replace('/', '-')}-{method}-s{seed}"))
     cfg = cfg.resolved()
     t0 = time.perf_counter()
-    row = methods.run(cfg, progress=False, log=lambda *_: None)
+    row = runs.run(cfg, progress=False, log=lambda *_: None)
     wall = time.perf_counter() - t0
     r = row["returns"]
-    key = methods.SCORED_POLICY[method]
+    key = row["scored_policy"]
     score = r[key]["mean"]
     rand, expert = r["random_policy"]["mean"], r["expert"]["mean"]
     return {"env": env, "method": method, "seed": seed, "score": score,
             "expert": expert, "random": rand,
-            "normalised": pipeline.normalised(score, rand, expert), "wall_s": wall,
+            "normalised": scoring.normalised(score, rand, expert), "wall_s": wall,
             "epochs": cfg.epochs, "ppo_updates": cfg.ppo_updates,
             "epic": row.get("epic"), "corr_expert": row.get("corr_expert")}
 
@@ -78,7 +78,7 @@ def table(results: list[dict]) -> str:
             walls = [r["wall_s"] for r in rs]
             epic = [r["epic"] for r in rs if r["epic"] is not None]
             cells = [
-                env, method, methods.SCORED_POLICY[method],
+                env, method, methods.get_method(method).scored_policy,
                 f"{np.mean(sc):.1f} ± {np.std(sc):.1f}",
                 f"{np.mean([r['expert'] for r in rs]):.1f}",
                 f"{np.mean([r['random'] for r in rs]):.1f}",
@@ -93,7 +93,7 @@ def table(results: list[dict]) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--envs", default="seals/CartPole-v0,Pendulum-v1")
-    p.add_argument("--methods", default=",".join(methods.METHODS))
+    p.add_argument("--methods", default=",".join(methods.method_names()))
     p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
     p.add_argument("--episodes", type=int, default=100, help="gymnasium episodes")
     p.add_argument("--json", help="also write the per-seed results here")
@@ -101,8 +101,8 @@ def main(argv=None) -> int:
     envs_ = [e.strip() for e in args.envs.split(",") if e.strip()]
     ms = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in ms:
-        if m not in methods.METHODS:
-            p.error(f"unknown method {m!r}; valid: {', '.join(methods.METHODS)}")
+        if m not in methods.method_names():
+            p.error(f"unknown method {m!r}; valid: {', '.join(methods.method_names())}")
     print(f"jax {jax.__version__}, {jax.devices()[0].platform} x{len(jax.devices())}, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     results = []

@@ -35,6 +35,7 @@ import numpy as np
 
 from envs import gymnasium_adapter
 from jaxirl import ppo
+from jaxirl.evaluation import as_numpy_policy
 
 TARGETS = {"CartPole-v1": 500.0, "Pendulum-v1": -150.0, "seals/CartPole-v0": 500.0}
 SB3_REFERENCE = {"CartPole-v1": 27.0, "Pendulum-v1": 48.0}  # s per 1e5 steps
@@ -70,7 +71,7 @@ def run_jax(env_name: str, seed: int, window: int) -> dict:
         t_compile + t_train * (hit[0] + 1) / len(ret) if hit.size else float("nan")
     )
     t0 = time.perf_counter()
-    policy = ppo.as_numpy_policy(env_name, cfg, state)
+    policy = as_numpy_policy(env_name, cfg, state)
     returns = gymnasium_adapter.evaluate_policy(env_name, policy, 100, seed=10_000)
     t_eval = time.perf_counter() - t0
     return {

@@ -48,7 +48,8 @@ import jax.numpy as jnp  # noqa: E402
 
 from jaxirl import pipeline, widths  # noqa: E402
 from jaxirl.families import RBF  # noqa: E402
-from jaxirl.run_config import RunConfig, run_keys  # noqa: E402
+from jaxirl.run_config import RunConfig  # noqa: E402
+from jaxirl.seeds import run_keys  # noqa: E402
 
 K_VALUES = (2, 3)
 _EVENTS: list[tuple[str, float, str]] = []

@@ -20,7 +20,7 @@ import warnings
 
 from envs import deps
 from envs._process import brax_envs
-from envs.spec import EnvSpec, IRLDefaults
+from envs.spec import Defaults, EnvSpec, IRLDefaults
 
 PREFIX = "brax/"
 BACKENDS = ("spring", "positional", "generalized")
@@ -112,6 +112,5 @@ def brax_spec(name: str) -> EnvSpec:
         name=name,
         make=make,
         time_limit=TIME_LIMIT,
-        ppo=_PPO.get(env_name, _PPO["default"]),
-        irl=_IRL,
+        defaults=Defaults(ppo=_PPO.get(env_name, _PPO["default"]), irl=_IRL),
     )

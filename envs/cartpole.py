@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,7 +22,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import discrete_action
-from envs.spec import EnvSpec, IRLDefaults
+from envs.spec import Defaults, EnvSpec, IRLDefaults
 
 
 @struct.dataclass
@@ -141,18 +140,13 @@ class CartPole(Env):
 
 
 # ----------------------------------------------------------------------------- specs
-class FixedHorizonCartPole(gym.Wrapper):
-    """seals/CartPole-v0 on gymnasium's CartPole-v1 physics (for evaluation).
+def _fixed_horizon_original(env):
+    """``SEALS_SPEC.gym_wrapper``: seals/CartPole-v0 from gymnasium's CartPole-v1
+    (``envs.gymnasium_wrappers.FixedHorizonCartPole``, imported with gymnasium only when
+    an original is made)."""
+    from envs.gymnasium_wrappers import FixedHorizonCartPole
 
-    Never terminated; reward 1.0 while the pole is upright and the cart in bounds, else
-    0.0; the time limit (500) comes from ``gym.make(..., max_episode_steps=500)``.
-    As seals does, the "stepped past termination" bookkeeping is cleared each step.
-    """
-
-    def step(self, action):
-        self.env.unwrapped.steps_beyond_terminated = None
-        obs, _, terminated, truncated, info = self.env.step(action)
-        return obs, 0.0 if terminated else 1.0, False, truncated, info
+    return FixedHorizonCartPole(env)
 
 
 def upright_reward(obs: jax.Array) -> jax.Array:
@@ -171,6 +165,15 @@ def state_feedback(obs: np.ndarray) -> np.ndarray:
     return (obs[:, 2] + 0.5 * obs[:, 3] + 0.01 * obs[:, 1] > 0).astype(np.int32)
 
 
+# 8 envs x 128 steps x 300 updates (3.1e5 steps), 4 epochs of 2 minibatches, lr
+# 2.5e-3 annealed, entropy 0.01, raw observations: 500 (greedy) for every seed tried.
+# Not normalised: after a fall seals' state drifts without bound and running
+# statistics would squash the upright region (mean return 22 with, 500 without).
+_PPO = dict(
+    num_envs=8, num_steps=128, num_updates=300, update_epochs=4, num_minibatches=2,
+    gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, lr=2.5e-3,
+    anneal_lr=True,
+)
 _COMMON = dict(
     time_limit=CartPole.max_episode_steps,
     gym_id="CartPole-v1",
@@ -181,15 +184,6 @@ _COMMON = dict(
     grid_points=9,
     slice_axes=(2, 3),
     slice_labels=("theta", "theta_dot"),
-    # 8 envs x 128 steps x 300 updates (3.1e5 steps), 4 epochs of 2 minibatches, lr
-    # 2.5e-3 annealed, entropy 0.01, raw observations: 500 (greedy) for every seed tried.
-    # Not normalised: after a fall seals' state drifts without bound and running
-    # statistics would squash the upright region (mean return 22 with, 500 without).
-    ppo=dict(
-        num_envs=8, num_steps=128, num_updates=300, update_epochs=4, num_minibatches=2,
-        gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, lr=2.5e-3,
-        anneal_lr=True,
-    ),
     scripted_policy=state_feedback,
 )
 SPEC = EnvSpec(
@@ -198,22 +192,22 @@ SPEC = EnvSpec(
     transition_reward=constant_reward,
     state_reward=constant_reward,
     # The report's settings (METHOD.md section 5).
-    irl=IRLDefaults(
+    defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
         demo_episodes=10, demo_steps=200, k_candidates=(2, 3), bandit_trials=5,
         epochs=5, ppo_updates=60, scale_floor=1.0,
-    ),
+    )),
     **_COMMON,
 )
 SEALS_SPEC = EnvSpec(
     terminates=False,
     name="seals/CartPole-v0",
     make=lambda **kwargs: CartPole(fixed_horizon=True, **kwargs),
-    gym_wrapper=FixedHorizonCartPole,
+    gym_wrapper=_fixed_horizon_original,
     transition_reward=lambda obs, action, next_obs: upright_reward(next_obs),
     state_reward=upright_reward,
-    irl=IRLDefaults(
+    defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
         demo_episodes=10, demo_steps=500, k_candidates=(2, 3), bandit_trials=5,
         epochs=5, ppo_updates=60, scale_floor=1.0,
-    ),
+    )),
     **_COMMON,
 )

@@ -1,9 +1,11 @@
 """The gymnasium side: parity checks of the ports and evaluation in the originals.
 
-This is the only stateful environment code. It copies a JAX physical state into the
-gymnasium original (``env.unwrapped.state``), steps both on the same actions and reports
-the differences; and it runs JAX policies (functions ``obs [N, d] -> actions [N, ...]``)
-in the originals, N episodes in lockstep so the policy is called once per time step on a
+This and its wrappers (``envs/gymnasium_wrappers.py``, seals' variants) are the only
+stateful environment code and the only modules of ``envs`` and ``jaxirl`` that import
+gymnasium (``import envs`` does not). It copies a JAX physical state into the gymnasium
+original (``env.unwrapped.state``), steps both on the same actions and reports the
+differences; and it runs JAX policies (functions ``obs [N, d] -> actions [N, ...]``) in
+the originals, N episodes in lockstep so the policy is called once per time step on a
 fixed-shape batch (one compilation).
 """
 

@@ -21,7 +21,6 @@ keeps the state, so "absorbed" is "the state is at the goal": ``pipeline_state``
 
 from __future__ import annotations
 
-import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,7 +28,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import continuous_action, discrete_action
-from envs.spec import EnvSpec, IRLDefaults
+from envs.spec import Defaults, EnvSpec, IRLDefaults
 
 
 @struct.dataclass
@@ -196,38 +195,13 @@ class ContinuousMountainCar(_MountainCarBase):
 
 
 # ----------------------------------------------------------------------------- specs
-class FixedHorizonMountainCar(gym.Wrapper):
-    """seals/MountainCar-v0 on gymnasium's MountainCar-v0 physics (for evaluation).
+def _fixed_horizon_original(env):
+    """``SEALS_SPEC.gym_wrapper``: seals/MountainCar-v0 from gymnasium's MountainCar-v0
+    (``envs.gymnasium_wrappers.FixedHorizonMountainCar``, imported with gymnasium only
+    when an original is made)."""
+    from envs.gymnasium_wrappers import FixedHorizonMountainCar
 
-    seals' ``AbsorbAfterDoneWrapper`` with float32 observations: once the goal is
-    reached the action is ignored, the goal observation repeats and the reward is 0;
-    never terminated; truncated after ``env.spec.max_episode_steps`` (200) wrapper
-    steps, counted here because the inner ``TimeLimit`` stops seeing steps at the goal.
-    Absorption is read off the physical state (at the goal), the same thing in every
-    episode, so a state copied into ``env.unwrapped.state`` behaves as in the port.
-    """
-
-    def __init__(self, env: gym.Env):
-        super().__init__(env)
-        spec = getattr(env, "spec", None)
-        self._limit = None if spec is None else spec.max_episode_steps
-        self._steps = 0
-
-    def reset(self, **kwargs):
-        self._steps = 0
-        obs, info = self.env.reset(**kwargs)
-        return obs.astype(np.float32), info
-
-    def step(self, action):
-        self._steps += 1
-        base = self.env.unwrapped
-        position, velocity = base.state
-        if position >= base.goal_position and velocity >= base.goal_velocity:
-            obs, reward, info = np.array(base.state, np.float32), 0.0, {}
-        else:
-            obs, reward, _, _, info = self.env.step(action)
-        truncated = self._limit is not None and self._steps >= self._limit
-        return obs.astype(np.float32), reward, False, truncated, info
+    return FixedHorizonMountainCar(env)
 
 
 def _goal(obs, params: Params) -> jax.Array:
@@ -326,18 +300,20 @@ SPEC = EnvSpec(
     name="MountainCar-v0",
     make=MountainCar,
     transition_reward=step_cost,
-    # rl-zoo's settings: 16 envs x 16 steps x 3900 updates (1e6 steps), 4 epochs of 4
-    # minibatches, gae_lambda 0.98, no entropy bonus, observation and reward
-    # normalisation: greedy -111.3 and -110.3 (seeds 0, 1; 100 gymnasium episodes,
-    # seeds 100000..), 20 s each on 2 CPU cores. (energy_policy: -108.2.)
-    ppo=dict(
-        num_envs=16, num_steps=16, num_updates=3900, update_epochs=4,
-        num_minibatches=4, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
-        lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
-    ),
-    irl=IRLDefaults(
-        demo_episodes=20, demo_steps=200, k_candidates=(2, 3, 4, 5), bandit_trials=10,
-        epochs=5, ppo_updates=200,
+    defaults=Defaults(
+        # rl-zoo's settings: 16 envs x 16 steps x 3900 updates (1e6 steps), 4 epochs of
+        # 4 minibatches, gae_lambda 0.98, no entropy bonus, observation and reward
+        # normalisation: greedy -111.3 and -110.3 (seeds 0, 1; 100 gymnasium episodes,
+        # seeds 100000..), 20 s each on 2 CPU cores. (energy_policy: -108.2.)
+        ppo=dict(
+            num_envs=16, num_steps=16, num_updates=3900, update_epochs=4,
+            num_minibatches=4, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
+            lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
+        ),
+        irl=IRLDefaults(
+            demo_episodes=20, demo_steps=200, k_candidates=(2, 3, 4, 5),
+            bandit_trials=10, epochs=5, ppo_updates=200,
+        ),
     ),
     **_DISCRETE,
 )
@@ -345,25 +321,27 @@ SEALS_SPEC = EnvSpec(
     terminates=False,
     name="seals/MountainCar-v0",
     make=lambda **kwargs: MountainCar(fixed_horizon=True, **kwargs),
-    gym_wrapper=FixedHorizonMountainCar,
+    gym_wrapper=_fixed_horizon_original,
     transition_reward=seals_reward,
-    # Every episode lasts 200 steps, so the envs stay in phase and MountainCar-v0's
-    # 16-step rollouts see one stretch of time each (greedy -131.7): whole episodes
-    # instead, 16 envs x 200 steps x 312 updates (1e6 steps), 10 epochs of 16
-    # minibatches: greedy -107.0 (seed 0; 100 gymnasium episodes, seeds 100000..),
-    # 29 s on 2 CPU cores. (energy_policy: -108.2.)
-    ppo=dict(
-        num_envs=16, num_steps=200, num_updates=312, update_epochs=10,
-        num_minibatches=16, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
-        lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
-    ),
-    # 5 epochs x 62 warm-started updates give the fresh policy the expert's own budget
-    # (312 updates): with 5 x 20 it reached the goal in 116-126 steps (normalised
-    # 0.79-0.91 over seeds 0-2); with 62, seeds 0 and 1 went from 0.791 and 0.833 to
-    # 0.923 and 1.011.
-    irl=IRLDefaults(
-        demo_episodes=20, demo_steps=200, k_candidates=(2, 3, 4, 5), bandit_trials=10,
-        epochs=5, ppo_updates=62,
+    defaults=Defaults(
+        # Every episode lasts 200 steps, so the envs stay in phase and MountainCar-v0's
+        # 16-step rollouts see one stretch of time each (greedy -131.7): whole episodes
+        # instead, 16 envs x 200 steps x 312 updates (1e6 steps), 10 epochs of 16
+        # minibatches: greedy -107.0 (seed 0; 100 gymnasium episodes, seeds 100000..),
+        # 29 s on 2 CPU cores. (energy_policy: -108.2.)
+        ppo=dict(
+            num_envs=16, num_steps=200, num_updates=312, update_epochs=10,
+            num_minibatches=16, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
+            lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
+        ),
+        # 5 epochs x 62 warm-started updates give the fresh policy the expert's own
+        # budget (312 updates): with 5 x 20 it reached the goal in 116-126 steps
+        # (normalised 0.79-0.91 over seeds 0-2); with 62, seeds 0 and 1 went from 0.791
+        # and 0.833 to 0.923 and 1.011.
+        irl=IRLDefaults(
+            demo_episodes=20, demo_steps=200, k_candidates=(2, 3, 4, 5),
+            bandit_trials=10, epochs=5, ppo_updates=62,
+        ),
     ),
     **_DISCRETE,
 )
@@ -374,21 +352,25 @@ CONTINUOUS_SPEC = EnvSpec(
     gym_id="MountainCarContinuous-v0",
     transition_reward=continuous_reward,
     state_reward=continuous_goal_reward,
-    # 16 envs x 256 steps x 488 updates (2e6 steps), 10 epochs of 16 minibatches,
-    # gamma 0.9999 (the bonus is up to 999 steps away), gae_lambda 0.9, entropy 0.005,
-    # initial std e^0.5 (random play with std 1.65 reaches the goal in ~4% of episodes,
-    # with std 1 in ~1.5%; rl-zoo relies on gSDE instead), observation and reward
-    # normalisation: greedy 96.2 and 96.1 (seeds 0, 1; 100 gymnasium episodes, seeds
-    # 100000..), 41 s each on 2 CPU cores. (continuous_energy_policy: 92.1.)
-    ppo=dict(
-        num_envs=16, num_steps=256, num_updates=488, update_epochs=10,
-        num_minibatches=16, gamma=0.9999, gae_lambda=0.9, clip_eps=0.2, ent_coef=0.005,
-        lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
-        init_log_std=0.5,
-    ),
-    irl=IRLDefaults(
-        demo_episodes=10, demo_steps=999, k_candidates=(2, 3, 4, 5), bandit_trials=10,
-        epochs=5, ppo_updates=20,
+    defaults=Defaults(
+        # 16 envs x 256 steps x 488 updates (2e6 steps), 10 epochs of 16 minibatches,
+        # gamma 0.9999 (the bonus is up to 999 steps away), gae_lambda 0.9, entropy
+        # 0.005, initial std e^0.5 (random play with std 1.65 reaches the goal in ~4% of
+        # episodes, with std 1 in ~1.5%; rl-zoo relies on gSDE instead), observation and
+        # reward normalisation: greedy 96.2 and 96.1 (seeds 0, 1; 100 gymnasium
+        # episodes, seeds 100000..), 41 s each on 2 CPU cores.
+        # (continuous_energy_policy: 92.1.)
+        ppo=dict(
+            num_envs=16, num_steps=256, num_updates=488, update_epochs=10,
+            num_minibatches=16, gamma=0.9999, gae_lambda=0.9, clip_eps=0.2,
+            ent_coef=0.005,
+            lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
+            init_log_std=0.5,
+        ),
+        irl=IRLDefaults(
+            demo_episodes=10, demo_steps=999, k_candidates=(2, 3, 4, 5),
+            bandit_trials=10, epochs=5, ppo_updates=20,
+        ),
     ),
     scripted_policy=continuous_energy_policy,
     **_COMMON,

@@ -61,6 +61,21 @@ GENERIC_IRL = IRLDefaults(
 )
 
 
+@dataclasses.dataclass(frozen=True)
+class Defaults:
+    """The experiment's settings for an environment, apart from the environment:
+    nothing here changes its physics or its true reward.
+
+    Attributes:
+      ppo: ``PPOConfig`` fields that make a PPO expert on this environment (default:
+        ``PPOConfig``'s own defaults).
+      irl: the run's budgets (``IRLDefaults``; default: ``GENERIC_IRL``).
+    """
+
+    ppo: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    irl: IRLDefaults = GENERIC_IRL
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class EnvSpec:
     """One environment, as the toolkit needs it.
@@ -96,9 +111,9 @@ class EnvSpec:
       slice_labels: their names.
       phys_to_obs: ``phys [..., p] -> obs [..., d]`` (numpy).
       obs_to_phys: its inverse, ``obs [..., d] -> phys [..., p]`` (numpy).
-      ppo: ``PPOConfig`` fields that make a PPO expert on this environment (default:
-        ``PPOConfig``'s own defaults).
-      irl: the run defaults (``IRLDefaults``; default: ``GENERIC_IRL``).
+      defaults: the experiment's settings on it (``Defaults``: the PPO expert's, the
+        IRL run's budgets), kept apart from the environment; ``spec.ppo`` and
+        ``spec.irl`` read them.
       scripted_policy: a hand-written demonstrator, ``obs [N, d] (numpy) -> actions
         [N, ...]``, that is not PPO (``jaxirl.experts --demonstrator scripted``), or
         None.
@@ -125,8 +140,7 @@ class EnvSpec:
     grid_ranges: tuple[tuple[float, float], ...] | None = None
     slice_axes: tuple[int, int] = (0, 1)
     slice_labels: tuple[str, str] = ("s[0]", "s[1]")
-    ppo: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    irl: IRLDefaults = None  # GENERIC_IRL, set in __post_init__
+    defaults: Defaults = Defaults()
     gym_id: str | None = None
     gym_wrapper: Callable[[Any], Any] | None = None
     grid_points: int = 9
@@ -136,9 +150,15 @@ class EnvSpec:
     action_bounds: tuple[float, float] = (-1.0, 1.0)
     terminates: bool = True
 
-    def __post_init__(self):
-        if self.irl is None:
-            object.__setattr__(self, "irl", GENERIC_IRL)
+    @property
+    def ppo(self) -> Mapping[str, Any]:
+        """The PPO expert's settings (``defaults.ppo``)."""
+        return self.defaults.ppo
+
+    @property
+    def irl(self) -> IRLDefaults:
+        """The IRL run's budgets (``defaults.irl``)."""
+        return self.defaults.irl
 
     def random_actions(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """``n`` uniform random actions (``sample_actions``, or from the env's sizes)."""

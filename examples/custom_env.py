@@ -86,9 +86,11 @@ SPEC = envs.EnvSpec(
     grid_points=32,
     slice_labels=("x", "v"),
     scripted_policy=controller,
-    ppo=dict(num_envs=16, num_steps=100, num_minibatches=4, lr=3e-3, gamma=0.95),
-    irl=envs.IRLDefaults(demo_episodes=10, demo_steps=100, k_candidates=(2, 3, 4),
-                         bandit_trials=6, epochs=4, ppo_updates=20),
+    defaults=envs.Defaults(
+        ppo=dict(num_envs=16, num_steps=100, num_minibatches=4, lr=3e-3, gamma=0.95),
+        irl=envs.IRLDefaults(demo_episodes=10, demo_steps=100, k_candidates=(2, 3, 4),
+                             bandit_trials=6, epochs=4, ppo_updates=20),
+    ),
 )
 
 

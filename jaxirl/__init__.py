@@ -9,14 +9,20 @@ The public API (see README.md):
   ``load_reward`` for a trained run's reward; reward families ``RewardFamily``,
   ``RBF``, ``POLY`` (``jaxirl.families``).
 - The IRL loop (pure JAX): ``make_irl``, ``IRLState``, ``StaticConfig``,
-  ``make_hparams``; PPO: ``make_ppo``, ``PPOConfig``, ``default_config``.
+  ``make_hparams``; PPO: ``make_ppo``, ``PPOConfig``, ``default_config``, and one
+  update's public pieces ``jaxirl.ppo.make_learner`` (``collect``, ``learn``).
+- Methods as values: ``Method``, ``get_method``, ``register_method``
+  (``jaxirl.methods``: rbf, poly, gail, airl, bc).
 - The pipeline (host loop over the jitted step): ``RunConfig``, ``jaxirl.pipeline``
-  (``run_epochs``, ``train_fresh``, ``evaluate_policies``), ``jaxirl.runs`` (``run``,
-  ``sweep``).
+  (``run_epochs``, ``train_fresh``), ``jaxirl.scoring`` (``evaluate_policies``),
+  ``jaxirl.runs`` (``run``, ``sweep``).
 - Evaluation: ``epic_distance``.
 
 Importing it imports ``envs`` first, whose ``_process`` module holds the toolkit's only
-process-wide side effects (an XLA flag, brax's import message).
+process-wide side effects (an XLA flag, brax's import message). The host layer's names
+(``RunConfig``, ``Method``, ``get_method``, ``register_method``) load on first use, so
+importing the pure core (``jaxirl.irl``, ``jaxirl.ppo``, ...) loads neither gymnasium
+nor the demonstrations' I/O.
 """
 
 import envs  # noqa: F401  (first: envs/_process.py, the process-wide side effects)
@@ -29,7 +35,6 @@ from jaxirl.features import poly_features, rbf_features
 from jaxirl.irl import IRLState, make_irl
 from jaxirl.ppo import PPOConfig, default_config, make_ppo
 from jaxirl.reward import PolyParams, RBFParams, RBFReward, features, pad_rbf, reward
-from jaxirl.run_config import RunConfig
 from jaxirl.widths import WIDTH_METHODS, init_poly, init_rbf, init_rbf_info
 
 __all__ = [
@@ -38,6 +43,7 @@ __all__ = [
     "WIDTH_METHODS",
     "BanditResult",
     "Hparams",
+    "Method",
     "IRLState",
     "PPOConfig",
     "PolyParams",
@@ -49,6 +55,7 @@ __all__ = [
     "default_config",
     "epic_distance",
     "features",
+    "get_method",
     "init_poly",
     "init_rbf",
     "init_rbf_info",
@@ -60,6 +67,19 @@ __all__ = [
     "pad_rbf",
     "poly_features",
     "rbf_features",
+    "register_method",
     "reward",
     "select_k",
 ]
+
+_HOST = {"RunConfig": "jaxirl.run_config", "Method": "jaxirl.methods",
+         "get_method": "jaxirl.methods", "register_method": "jaxirl.methods"}
+
+
+def __getattr__(name: str):
+    """The host layer's public names, imported when first asked for."""
+    if name in _HOST:
+        import importlib
+
+        return getattr(importlib.import_module(_HOST[name]), name)
+    raise AttributeError(f"module 'jaxirl' has no attribute {name!r}")

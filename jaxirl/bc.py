@@ -27,12 +27,11 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from envs.spec import is_discrete
 from jaxirl import ppo
 from jaxirl.adversarial import ExpertData
 from jaxirl.config import StaticConfig
-from jaxirl.irl import first_episode_weights
-from jaxirl.ppo.networks import _entropy, _log_prob, _make_network
+from jaxirl.ppo.networks import entropy, log_prob
+from jaxirl.ppo.rollout import first_episodes_return
 from jaxirl.types import PRNGKey
 
 
@@ -111,8 +110,8 @@ def compute_bc_loss(apply_fn, config: ppo.PPOConfig, discrete: bool, params,
     minus the entropy bonus, plus the L2 term; ``aux``: ``nll``, ``entropy``,
     ``accuracy`` (discrete: greedy action equals the expert's; continuous: 0)."""
     pi, _ = apply_fn(params, ppo.normalize_obs(config, obs_norm, obs))
-    nll = -jnp.mean(_log_prob(discrete, pi, actions))
-    ent = jnp.mean(_entropy(discrete, pi))
+    nll = -jnp.mean(log_prob(discrete, pi, actions))
+    ent = jnp.mean(entropy(discrete, pi))
     l2 = sum(jnp.sum(x**2) for x in jax.tree.leaves(params))
     acc = (jnp.mean(jnp.argmax(pi, -1) == actions) if discrete
            else jnp.zeros((), jnp.float32))
@@ -129,9 +128,8 @@ def make_bc(cfg: StaticConfig, bc: BCConfig = BCConfig()) -> BC:
       ``rollout_return`` (the sampling policy from fresh resets, as ``make_irl``'s).
     """
     pcfg = cfg.ppo
-    network, base = _make_network(cfg.env_name, pcfg)
-    discrete = is_discrete(base)
-    ppo_init, _ = ppo.make_ppo(cfg.env_name, pcfg)
+    learner = ppo.make_learner(cfg.env_name, pcfg)
+    network, discrete = learner.network, learner.discrete
     roll = ppo.make_rollout(cfg.env_name, pcfg, cfg.rollout_envs, cfg.rollout_steps)
     grad = jax.grad(
         lambda p, *a: compute_bc_loss(network.apply, pcfg, discrete, p, *a),
@@ -140,7 +138,7 @@ def make_bc(cfg: StaticConfig, bc: BCConfig = BCConfig()) -> BC:
 
     def init(key: PRNGKey, expert: ExpertData, hp: BCHparams) -> BCState:
         k_net, key = jax.random.split(key)
-        ps = ppo_init(k_net)  # the PPO policy's own initialisation
+        ps = learner.init(k_net)  # the PPO policy's own initialisation
         obs_norm = (expert_obs_stats(expert.obs) if pcfg.normalize_obs
                     else ps.obs_norm)
         return BCState(ps.params, obs_norm, _tx(hp).init(ps.params), hp, key,
@@ -165,12 +163,10 @@ def make_bc(cfg: StaticConfig, bc: BCConfig = BCConfig()) -> BC:
         new = state._replace(params=params, opt_state=opt_state, key=key,
                              epoch=state.epoch + 1)
         traj = jax.lax.stop_gradient(roll(new.ppo_state, k_roll))
-        weights = first_episode_weights(traj)
-        n_eps = jnp.maximum(weights[0].size, 1)
         metrics = {k: v.mean() for k, v in aux.items()}
         loss, _ = compute_bc_loss(network.apply, pcfg, discrete, params,
                                   state.obs_norm, obs, actions, hp)
-        metrics.update(loss=loss, rollout_return=(traj.reward * weights).sum() / n_eps)
+        metrics.update(loss=loss, rollout_return=first_episodes_return(traj))
         return new, metrics
 
     return BC(init=init, step=step, cfg=cfg, bc=bc)

@@ -5,20 +5,27 @@ state reward on expert states and on a uniform grid, and the EPIC distance
 (``jaxirl.epic``) on the demonstrations' transitions together with a random policy's
 (``random_transitions``: an expert alone may never visit the states where the true
 reward differs, e.g. when it is 1 on every state the expert keeps to). The true reward,
-the grid and the action sampler come from the environment's spec.
+the grid and the action sampler come from the environment's spec. A trained PPO policy
+becomes a host callable for the episodes in the originals with ``as_numpy_policy``.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import envs
+from envs import gymnasium_adapter
+from envs.spec import EnvSpec
 from jaxirl.epic import epic_distance, pearson
+from jaxirl.ppo.config import PPOConfig
+from jaxirl.ppo.networks import as_policy_params, make_policy
+from jaxirl.ppo.state import PolicyParams, PPOState
 from jaxirl.reward import RewardParams, reward
 
 
@@ -137,3 +144,22 @@ def random_transitions(
 
 def summarise_returns(returns: np.ndarray) -> dict[str, float]:
     return {"mean": float(np.mean(returns)), "std": float(np.std(returns))}
+
+
+def as_numpy_policy(
+    env: str | EnvSpec,
+    config: PPOConfig,
+    state_or_params: PPOState | PolicyParams,
+    deterministic: bool = True,
+    seed: int = 0,
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``np [N, d] -> np actions`` of a PPO policy (greedy, or sampled from a key
+    stream seeded by ``seed``), for ``envs.episodes`` and ``envs.gymnasium_adapter``.
+
+    Binds the host-side wrapper ``envs.gymnasium_adapter.as_numpy_policy`` (its key
+    stream is the only mutable state) to PPO's policy network."""
+    return gymnasium_adapter.as_numpy_policy(
+        jax.jit(make_policy(env, config, deterministic)),
+        as_policy_params(state_or_params),
+        None if deterministic else jax.random.key(seed),
+    )

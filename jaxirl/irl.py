@@ -29,6 +29,7 @@ from jaxirl import ppo
 from jaxirl.config import Hparams, StaticConfig
 from jaxirl.families.base import RewardFamily
 from jaxirl.losses import compute_feature_matching_loss, feature_expectations, live_fraction
+from jaxirl.ppo.rollout import first_episode_weights, first_episodes_return
 from jaxirl.types import PRNGKey
 
 RewardParams = Any  # the family's parameter pytree
@@ -105,13 +106,6 @@ def make_optimizer(
         },
         family.labels(params),
     )
-
-
-def first_episode_weights(traj) -> jax.Array:
-    """``[T, B]`` 1 up to and including each env's first episode end, 0 after."""
-    ended = jnp.maximum(traj.done, traj.truncation)
-    before = jnp.cumsum(ended, axis=0) - ended  # episode ends strictly before t
-    return (before == 0).astype(jnp.float32)
 
 
 def policy_live_fraction(traj, weights: jax.Array, hp: Hparams) -> jax.Array:
@@ -215,7 +209,6 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
             family, params, state.opt_state, state.init_reward_params, hp, expert_obs,
             traj.obs, weights, expert_live, policy_live,
         )
-        n_eps = jnp.maximum(weights[0].size, 1)
         # with absorbing states the live fraction is one more feature (the bias's)
         gap = jnp.linalg.norm(expert_live * mu_e - policy_live * mu_p)
         metrics = dict(
@@ -223,7 +216,7 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
                           jnp.hypot(gap, expert_live - policy_live), gap),
             live=policy_live,
             loss=loss,
-            rollout_return=(traj.reward * weights).sum() / n_eps,
+            rollout_return=first_episodes_return(traj, weights),
             ppo_return=ppo_metrics["episode_return"][-1],
             lr=hp.lr * hp.lr_decay ** state.epoch.astype(jnp.float32),
             reward_params=new,

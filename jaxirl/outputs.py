@@ -121,10 +121,11 @@ def write_reward_figures(
 # ---------------------------------------------------------------- run summary
 _POLICY_LABELS = {
     "expert": "expert",
-    "irl_policy": "IRL policy (warm-started)",
+    "irl_policy": "policy trained during the run",
     "learned_reward_policy": "fresh PPO on learned reward",
+    "bc_policy": "behavioural cloning policy",
     "constant_control": "control: constant reward",
-    "random_control": "control: random RBF reward",
+    "random_control": "control: random reward",
     "poly_baseline": "polynomial baseline (fresh PPO)",
     "random_policy": "uniform random actions",
 }
@@ -134,24 +135,34 @@ def _num(x, f="{:.4f}"):
     return "—" if x is None else f.format(x)
 
 
+def _head(row: dict) -> str:
+    """The summary's first line: the environment, the method, what it chose."""
+    head = f"{row['env']}  {row['label']}"
+    if row.get("width_method") is not None:
+        head += (f" ({row['width_method']})  K={row['k']} ({row['k_source']})"
+                 f"  silhouette={_num(row['silhouette'])}")
+    if row.get("final_gap") is not None:
+        head += f"  final gap={_num(row['final_gap'])}"
+    return f"{head}  (scored: {row['scored_policy']})"
+
+
 def format_summary(row: dict) -> str:
-    """The table a run prints: every policy's true return, the reward's agreement."""
+    """The table a run of any method prints (its ``table_row.json``): every policy's
+    true return, normalised, and for a learned reward its agreement with the true."""
     def fmt(x):
         if x is None or x.get("mean") is None:
             return "—"
         return f"{x['mean']:.1f} ± {x['std']:.1f}"
 
-    lines = [
-        f"{row['env']}  RBF ({row['width_method']})  K={row['k']} ({row['k_source']})"
-        f"  silhouette={_num(row['silhouette'])}  final gap={_num(row['final_gap'])}",
-        "",
-        f"{'policy (true return)':<36}{'mean ± std':>18}{'normalised':>12}",
-    ]
+    lines = [_head(row), "",
+             f"{'policy (true return)':<36}{'mean ± std':>18}{'normalised':>12}"]
     norm = row.get("normalised", {})
     for k, label in _POLICY_LABELS.items():
         if k in row["returns"]:
             n = "" if norm.get(k) is None else f"{norm[k]:.3f}"
             lines.append(f"{label:<36}{fmt(row['returns'][k]):>18}{n:>12}")
+    if row.get("features") is None:  # no reward to compare with the true one
+        return "\n".join(lines)
     lines += [
         "",
         f"reward vs true: corr(expert states)={_num(row['corr_expert'], '{:.3f}')}  "
@@ -196,34 +207,30 @@ def _fmt(x, f="{:.3f}"):
     return "—" if x is None else f.format(x)
 
 
-# The first column of a row of ``jaxirl.methods``' gail, airl, bc (``--methods``).
-_METHOD_LABELS = {"gail": "GAIL", "airl": "AIRL", "bc": "BC"}
-
-
 def format_markdown(rows, rc, seeds, epochs=None) -> str:
     """The sweep's ``table.md``; ``epochs``: the IRL epochs of each method other than
-    rbf (noted where not ``rc.epochs``). With rows of gail, airl or bc, the first
-    column is the method, not the features, and the note says what scores them."""
-    others = [r["method"] for r in rows if r["method"] in _METHOD_LABELS]
-    own = [_METHOD_LABELS[m] for m in others if m != "airl"]
+    rbf (noted where not ``rc.epochs``). With rows of methods other than feature
+    matching (``jaxirl.methods.method_row``'s fields), the first column is the
+    method, not the features, and the note says what scores them."""
+    own = list(dict.fromkeys(r["label"] for r in rows if r["own_policy"]))
     differ = [f"{m}: {e}" for m, e in (epochs or {}).items() if e != rc.epochs]
     note = f" ({', '.join(differ)})" if differ else ""
     scored = f" ({', '.join(own)}: the method's own policy)" if own else ""
+    first = "features" if all(r["feature_matching"] for r in rows) else "method"
     head = (
         f"{rc.spec.name}: {seeds} seeds per configuration, {rc.epochs} IRL epochs{note}; "
         f"return = fresh PPO on the final reward{scored}, true return over "
         f"{rc.eval_episodes} {'gymnasium' if rc.spec.gym_id else 'JAX-environment'} "
         "episodes (mean ± std over seeds)\n\n"
-        f"| {'method' if others else 'features'} | width method | K | silhouette | "
+        f"| {first} | width method | K | silhouette | "
         "final gap | return | corr (expert) | corr (grid) | EPIC |\n"
         "|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
-        feat = ("polynomial" if r["method"] == "polynomial"
-                else _METHOD_LABELS.get(r["method"], "RBF"))
+        width = r["width_method"] or "—"
         lines.append(
-            f"| {feat} | {'—' if feat != 'RBF' else r['method']} | {_fmt(r['k'], '{}')} | "
+            f"| {r['label']} | {width} | {_fmt(r['k'], '{}')} | "
             f"{_fmt(r['silhouette'], '{:.4f}')} | {_fmt(r['gap_mean'], '{:.4f}')} ± "
             f"{_fmt(r['gap_std'], '{:.4f}')} | {_fmt(r['return_mean'], '{:.1f}')} ± "
             f"{_fmt(r['return_std'], '{:.1f}')} | {_fmt(r['corr_expert'])} | "

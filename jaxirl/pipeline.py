@@ -7,12 +7,16 @@ Both commands run this, a single run being a sweep of one:
     states = stack([machine.irl.init(key, params, hp) for ...])
     final, metrics = run_epochs(machine.irl.step, states, data.expert, cfg.epochs)
     fresh = train_fresh(machine, cfg, final.reward_params, seeds, data.expert)
-    returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
+    returns = scoring.evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes,
+                                        "fresh")
 
 ``run_epochs`` is the one host loop over IRL epochs: one call of the jitted step per
 epoch (per chunk of configurations), callbacks between calls (progress bars,
 checkpoints), metrics gathered on the host. Everything here returns values; the run
-directory and the tables are written by ``jaxirl.outputs``.
+directory and the tables are written by ``jaxirl.outputs``, the scores by
+``jaxirl.scoring``. ``cfg`` is a resolved ``jaxirl.run_config.RunConfig`` throughout
+(read, not imported: the config sits above the pipeline, since it reads the methods'
+defaults).
 """
 
 from __future__ import annotations
@@ -31,15 +35,10 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import envs
-from envs.episodes import evaluate_policy
-from envs.gymnasium_adapter import as_numpy_policy
 from jaxirl import config, demos, distributed, experts, ppo, widths
-from jaxirl.evaluation import reward_agreement
-from jaxirl.families import POLY
 from jaxirl.families.base import RewardFamily
 from jaxirl.irl import IRL, Expert, frozen, make_irl
-from jaxirl.run_config import RunConfig, eval_seed, run_keys
-from jaxirl.widths import init_poly
+from jaxirl.seeds import run_keys
 
 
 # ---------------------------------------------------------------------------- data
@@ -57,7 +56,7 @@ class RunData(NamedTuple):
 DEMOS_CACHE_VERSION = 3  # 3: brax/inverted_pendulum defaults to the positional backend
 
 
-def demos_path(cfg: RunConfig) -> str:
+def demos_path(cfg) -> str:
     """Where the cached expert's demonstrations of ``cfg`` live.
 
     The name carries a hash of what made them (the expert's ``PPOConfig`` for the PPO
@@ -76,7 +75,7 @@ def demos_path(cfg: RunConfig) -> str:
     return os.path.join(cfg.cache_dir, "experts", name)
 
 
-def load_data(cfg: RunConfig, log: Callable[[str], Any] = print) -> RunData:
+def load_data(cfg, log: Callable[[str], Any] = print) -> RunData:
     """The user's demonstrations, or the cached expert's (made on first use)."""
     if cfg.demos is not None:
         demo = demos.load_demos(cfg.demos, env_name=cfg.env)
@@ -104,7 +103,7 @@ def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
     return RunData(demo, obs, transitions, Expert(obs, live), fit)
 
 
-def reward_standardiser(cfg: RunConfig, expert_obs: np.ndarray):
+def reward_standardiser(cfg, expert_obs: np.ndarray):
     """The RBF reward's standardiser: the expert's, each std at least
     ``cfg.scale_floor`` times the spread of the environment's start states
     (``jaxirl.widths.floored_standardiser``); None (the expert's own) for 0."""
@@ -128,29 +127,41 @@ class Machine(NamedTuple):
     static: config.StaticConfig
 
 
-def make_machine(cfg: RunConfig, family: RewardFamily) -> Machine:
-    """The IRL ``Machine`` of ``cfg`` and ``family``.
+def static_config(env, ppo_updates: int, rollout_envs: int, rollout_steps: int,
+                  **ppo_overrides) -> config.StaticConfig:
+    """The harness's ``StaticConfig``: the environment's warm-started PPO of
+    ``ppo_updates`` updates an epoch (``ppo_overrides`` on top), rollouts of
+    ``rollout_envs x rollout_steps``."""
+    pcfg = ppo.default_config(env, warm_start=True, num_updates=ppo_updates,
+                              **ppo_overrides)
+    return config.StaticConfig(env_name=env, ppo=pcfg, rollout_envs=rollout_envs,
+                               rollout_steps=rollout_steps)
+
+
+def shapes(cfg) -> tuple:
+    """What shapes a compiled program: environment, PPO updates, rollout size."""
+    return cfg.env, int(cfg.ppo_updates), int(cfg.rollout_envs), int(cfg.expert_steps)
+
+
+def make_machine(cfg, family: RewardFamily, ppo_overrides: tuple = ()
+                 ) -> Machine:
+    """The IRL ``Machine`` of ``cfg`` and ``family`` (PPO with ``ppo_overrides``, a
+    sorted tuple of ``(name, value)``).
 
     Memoised on what shapes the compiled program (environment, family, PPO updates per
-    epoch, rollout size), so runs and sweeps in one process that share them share one
-    step function and so its compilations.
+    epoch, rollout size, overrides), so runs and sweeps in one process that share them
+    share one step function and so its compilations.
     """
-    return _machine(
-        cfg.env, family, int(cfg.ppo_updates), int(cfg.rollout_envs),
-        int(cfg.expert_steps),
-    )
+    return _machine(family, ppo_overrides, *shapes(cfg))
 
 
 @functools.lru_cache(maxsize=8)
-def _machine(env, family, ppo_updates, rollout_envs, rollout_steps) -> Machine:
-    ppo_cfg = ppo.default_config(env, warm_start=True, num_updates=ppo_updates)
-    static = config.StaticConfig(
-        env_name=env, ppo=ppo_cfg, rollout_envs=rollout_envs, rollout_steps=rollout_steps
-    )
+def _machine(family, ppo_overrides, *shapes) -> Machine:
+    static = static_config(*shapes, **dict(ppo_overrides))
     return Machine(make_irl(static, family), static)
 
 
-def run_hparams(cfg: RunConfig, learn_widths: bool) -> config.Hparams:
+def run_hparams(cfg, learn_widths: bool) -> config.Hparams:
     """The reward update's ``Hparams`` for ``cfg``."""
     return config.make_hparams(
         lr=cfg.lr,
@@ -294,7 +305,7 @@ def run_epochs(
 # ------------------------------------------------------- fresh policies, controls
 def train_fresh(
     machine: Machine,
-    cfg: RunConfig,
+    cfg,
     rewards,
     seeds: Sequence[int],
     expert_obs,
@@ -333,91 +344,3 @@ def control_rewards(learned, key):
     w = jax.random.normal(key, learned.weights.shape) * getattr(learned, "mask", 1.0)
     rand = learned._replace(weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
     return const, rand
-
-
-# -------------------------------------------------------------------- evaluation
-@functools.lru_cache(maxsize=16)
-def _greedy_policy(env, ppo_cfg) -> Callable:
-    """The jitted greedy policy of ``env`` and ``ppo_cfg``: one function for every
-    evaluation of a process, so it is traced once a shape."""
-    return jax.jit(ppo.make_policy(env, ppo_cfg, True))
-
-
-def evaluate_policies(machine: Machine, ppo_states, episodes: int, role: str) -> np.ndarray:
-    """Returns ``[N, episodes]`` of stacked greedy policies in the gymnasium original.
-
-    One compiled policy for all; episodes seeded by ``eval_seed(role)``, so a
-    configuration's return compares with a single run's. With several processes each
-    plays the policies it owns (``jaxirl.distributed.owned_rows``), and every process
-    gets all returns.
-    """
-    static = machine.static
-    fn = _greedy_policy(static.env_name, static.ppo)
-    # Sliced on the host (no per-leaf compiles), then put on the device once per policy,
-    # not with every call of the episode loop.
-    n = int(jax.tree.leaves(ppo_states.params)[0].shape[0])
-    rows = distributed.owned_rows(ppo_states.params)
-    params, obs_norm = distributed.rows_on_host(
-        (ppo_states.params, ppo_states.obs_norm), rows
-    )
-    returns = [
-        evaluate_policy(
-            static.env_name,
-            as_numpy_policy(fn, ppo.PolicyParams(index(params, i), index(obs_norm, i))),
-            episodes, seed=eval_seed(role),
-        )
-        for i in range(len(rows))
-    ]
-    return distributed.gather_rows(
-        rows, np.stack(returns) if returns else np.zeros((0, episodes)), n
-    )
-
-
-def random_policy_returns(cfg: RunConfig, episodes: int) -> np.ndarray:
-    """``[episodes]`` returns of uniform random actions (the normalisation's zero)."""
-    rng = np.random.default_rng(cfg.seed)
-    spec = cfg.spec
-    return evaluate_policy(spec, lambda obs: spec.random_actions(rng, len(obs)),
-                           episodes, seed=eval_seed("random"))
-
-
-def normalised(score: float | None, random: float, expert: float | None) -> float | None:
-    """``(score - random) / (expert - random)``, as the imitation library reports it."""
-    if score is None or expert is None or expert == random:
-        return None
-    return (score - random) / (expert - random)
-
-
-def agreements(cfg: RunConfig, rewards, data: RunData) -> list[dict]:
-    """``reward_agreement`` (correlations, EPIC) of each stacked reward (with several
-    processes, each computes those of the rows it owns; all get every row's)."""
-    n = int(jax.tree.leaves(rewards)[0].shape[0])
-    rows = distributed.owned_rows(rewards)
-    return distributed.gather_list(rows, [
-        reward_agreement(cfg.env, index(rewards, int(i)), data.expert_obs,
-                         data.transitions, seed=cfg.seed)
-        for i in rows
-    ], n)
-
-
-# ---------------------------------------------------------------------- baseline
-class BaselineResult(NamedTuple):
-    """The polynomial baseline over seeds."""
-
-    metrics: dict  # [epochs, seeds, ...]
-    rewards: Any  # final PolyParams, stacked over seeds
-    returns: np.ndarray  # [seeds, episodes] fresh policies' returns
-    agreement: list[dict]  # per seed
-
-
-def run_baseline(cfg: RunConfig, data: RunData, seeds: Sequence[int]) -> BaselineResult:
-    """The same loop with polynomial features, then a fresh policy on each reward."""
-    machine = make_machine(cfg, POLY)
-    poly = init_poly(data.fit_obs)
-    hp = run_hparams(cfg, False)
-    states = stack([machine.irl.init(run_keys(s).irl, poly, hp) for s in seeds])
-    final, metrics = run_epochs(machine.irl.step, states, data.expert, cfg.epochs)
-    rewards = distributed.fetch(final.reward_params)
-    fresh = train_fresh(machine, cfg, rewards, seeds, data.expert)
-    returns = evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes, "fresh")
-    return BaselineResult(metrics, rewards, returns, agreements(cfg, rewards, data))

@@ -3,7 +3,9 @@
     python -m jaxirl.sweep --env Pendulum-v1 --k 2,3,4,5 --width-methods all --seeds 3
     python -m jaxirl.sweep --env seals/CartPole-v0 --methods rbf,poly,gail,airl,bc
 
-A thin front end: arguments -> ``SweepConfig`` -> ``jaxirl.runs.sweep``. Every
+A thin front end: arguments (the run settings, with their defaults and default
+environment, are ``jaxirl.train``'s: ``jaxirl.cli``) -> ``SweepConfig`` ->
+``jaxirl.runs.sweep``. Every
 configuration (width method x K x seed) becomes one ``IRLState``: centres padded to the
 largest K with a mask, each width method's initial widths and gradient mask in its
 parameters and ``Hparams``. The states are stacked and trained by ``jax.vmap`` of the
@@ -19,9 +21,9 @@ with ``--no-baseline``), and ``gail``, ``airl``, ``bc`` a row each, their ``--se
 seeds stacked through the method's step in one ``run_epochs`` and scored as
 ``jaxirl.train`` scores them (fresh PPO on AIRL's ``g``; GAIL's and BC's own policy),
 seed ``s`` as ``python -m jaxirl.train --method M --seed s`` with the same settings
-and ``--demos``; default epochs as ``jaxirl.train``'s (twice the environment's for
-gail and airl). Their rows leave K and the width method empty; per-seed metrics and
-returns are in metrics.npz as ``<method>/<name>``.
+and ``--demos``; default epochs as ``jaxirl.train``'s (the method's ``epoch_scale``
+times the environment's: twice for gail and airl). Their rows leave K and the width
+method empty; per-seed metrics and returns are in metrics.npz as ``<method>/<name>``.
 
 Over several processes or hosts (``jaxirl.distributed``): ``--coordinator HOST:PORT
 --num-processes N --process-id I`` in each, ``--distributed auto`` under SLURM's srun
@@ -38,9 +40,9 @@ import sys
 import jax
 
 import envs
-from jaxirl import distributed, methods, widths
+from jaxirl import cli, distributed, widths
 from jaxirl.errors import USER_ERRORS, DefaultsHelpFormatter, UserError
-from jaxirl.run_config import METHOD_EPOCH_SCALE, RunConfig
+from jaxirl.methods import get_methods, method_names
 from jaxirl.runs import SweepConfig, sweep
 
 
@@ -51,76 +53,37 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=DefaultsHelpFormatter,
     )
     a = p.add_argument
-    a("--env", default="Pendulum-v1", help="a registered environment")
     a("--k", default=None,
       help="K values, comma-separated (default: the environment's candidates)")
     a("--methods", default="rbf",
-      help=f"comma-separated, or 'all': {', '.join(methods.METHODS)}. rbf: K x width "
+      help=f"comma-separated, or 'all': {', '.join(method_names())}. rbf: K x width "
       "methods x seeds; poly: the polynomial row; gail, airl, bc: one row each over "
       "--seeds seeds, as python -m jaxirl.train --method trains and scores them")
     a("--width-methods", default="all", help="rbf's width methods: comma-separated, "
       "or 'all'")
     a("--seeds", type=int, default=3, help="seeds per configuration")
-    a("--epochs", type=int, help="IRL epochs (default: the environment's; twice that "
-      "for gail and airl)")
-    a("--ppo-updates", type=int,
-      help="PPO updates per IRL epoch (default: the environment's)")
-    a("--lr", type=float, default=1.0, help="step size of the reward weights")
-    a("--scale-floor", type=float,
-      help="standardised units at least this fraction of the start states' spread "
-      "(see python -m jaxirl.train --help; 0: the expert's own; default: the "
-      "environment's)")
-    a("--coverage", type=float, default=0.5,
-      help="width floor as a fraction of the nearest-centre distance (0: raw methods)")
-    a("--eval-episodes", type=int, default=100,
-      help="episodes per evaluation of a fresh policy")
     a("--chunk-size", type=int,
       help="configurations per vmapped call, to bound memory (default: all at once)")
-    a("--no-baseline", dest="baseline", action="store_false",
-      help="skip the polynomial-feature baseline (run by default)")
-    a("--absorbing", action=argparse.BooleanOptionalAction, default=None,
-      help="absorbing states after termination (see python -m jaxirl.train --help; "
-      "default: where the environment's episodes can terminate)")
-    a("--demos", help="demonstrations file (default: the cached expert's)")
-    a("--seed", type=int, default=0, help="seed of the demonstrations and the bandit")
+    cli.add_run_arguments(p)
     a("--out", help="sweep directory (default: sweeps/<env>)")
-    a("--cache-dir", help="expert/demonstration cache (default $JAXIRL_CACHE or "
-      "~/.cache/jaxirl)")
-    a("--quiet", action="store_true", help="no progress bar")
-    a("--no-compile-cache", dest="compile_cache", action="store_false",
-      help="do not reuse or keep compiled programs (the persistent compilation "
-      "cache under $JAXIRL_CACHE/xla is on by default)")
     distributed.add_arguments(p)
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> SweepConfig:
     """The ``SweepConfig`` of parsed arguments (its run config resolved)."""
-    try:
-        rc = RunConfig(
-            env=args.env, demos=args.demos, epochs=args.epochs,
-            ppo_updates=args.ppo_updates, eval_episodes=args.eval_episodes,
-            baseline=args.baseline, seed=args.seed, lr=args.lr, coverage=args.coverage,
-            scale_floor=args.scale_floor,
-            cache_dir=args.cache_dir, absorbing=args.absorbing, out="unused",
-        ).resolved()
-    except ValueError as e:  # an unknown environment
-        raise UserError(str(e)) from None
-    try:
-        ks = tuple(int(k) for k in args.k.split(",")) if args.k else rc.k_candidates
-    except ValueError:
-        raise UserError(
-            f"--k must be comma-separated integers, got {args.k!r}"
-        ) from None
+    rc = cli.run_config(args, k=None, out="unused")
+    ks = cli.ints(args.k, "--k") or rc.k_candidates
     wms = (widths.WIDTH_METHODS if args.width_methods == "all"
            else tuple(m.strip() for m in args.width_methods.split(",")))
-    names = (methods.METHODS if args.methods == "all" else
-             tuple(dict.fromkeys(m.strip() for m in args.methods.split(",") if m.strip())))
+    listed = (m.strip() for m in args.methods.split(","))
+    names = (method_names() if args.methods == "all" else
+             tuple(dict.fromkeys(m for m in listed if m)))
     if not names:
         raise UserError("--methods names no method")
-    methods.check_methods(names)
-    epochs = {m: rc.epochs if args.epochs is not None  # jaxirl.train's defaults
-              else rc.epochs * METHOD_EPOCH_SCALE.get(m, 1) for m in names if m != "rbf"}
+    # jaxirl.train's defaults: each method's own epochs unless --epochs
+    epochs = {m.name: rc.epochs * (1 if args.epochs is not None else m.epoch_scale)
+              for m in get_methods(names)}
     out = args.out or os.path.join("sweeps", rc.spec.slug)
     return SweepConfig(run=rc, ks=ks, width_methods=wms, seeds=args.seeds,
                        chunk_size=args.chunk_size, out=out, methods=names,

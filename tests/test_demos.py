@@ -340,10 +340,10 @@ def test_load_minari_needs_package():
     ],
 )
 def test_experts_cli_rejects_bad_arguments(tmp_path, capsys, argv, message):
-    from jaxirl import experts
+    from jaxirl.experts.__main__ import main
 
     argv = [str(tmp_path / a) if a == "x.npz" else a for a in argv]
-    assert experts.main(argv) == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1, err
     assert message in err
@@ -351,9 +351,9 @@ def test_experts_cli_rejects_bad_arguments(tmp_path, capsys, argv, message):
 
 
 def test_experts_cli_rejects_a_directory(tmp_path, capsys):
-    from jaxirl import experts
+    from jaxirl.experts.__main__ import main
 
-    assert experts.main(["--env", "CartPole-v1", "--out", str(tmp_path)]) == 2
+    assert main(["--env", "CartPole-v1", "--out", str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
 
 
@@ -432,9 +432,9 @@ def test_noisy_demonstrators_make_valid_files(tmp_path, name):
     ("--obs-noise", "nan", "--obs-noise must be"),
 ])
 def test_bad_noise_options_are_one_line_errors(tmp_path, capsys, flag, value, match):
-    from jaxirl import experts
+    from jaxirl.experts.__main__ import main
 
     argv = ["--env", "CartPole-v1", "--out", str(tmp_path / "x.npz"), flag, value]
-    assert experts.main(argv) == 2
+    assert main(argv) == 2
     assert match in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()

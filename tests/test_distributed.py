@@ -150,8 +150,8 @@ def test_a_survivor_names_the_lost_peer_in_one_line(monkeypatch):
                         "tcp/pair.cc:547] Connection closed by peer [127.0.0.1]:12450\n"
                         "more lines")
     assert distributed.lost_peer(gloo) is None  # one process: not a lost peer
-    monkeypatch.setattr(distributed.jax, "process_count", lambda: 2)
-    monkeypatch.setattr(distributed.jax, "process_index", lambda: 0)
+    monkeypatch.setattr("jax.process_count", lambda: 2)
+    monkeypatch.setattr("jax.process_index", lambda: 0)
     assert distributed.lost_peer(gloo) == (
         "process 0 of 2 lost another process of the run (UNKNOWN: Gloo AllGather "
         "failed: [external/gloo/gloo/transport/tcp/pair.cc:547] Connection closed by "

@@ -10,7 +10,19 @@ import numpy as np
 import pytest
 
 import jaxirl
-from jaxirl import adversarial, bc, config, demos, irl, methods, pipeline, ppo, train, widths
+from jaxirl import (
+    adversarial,
+    bc,
+    config,
+    demos,
+    irl,
+    methods,
+    pipeline,
+    ppo,
+    runs,
+    train,
+    widths,
+)
 from jaxirl.families import POLY, RBF
 from jaxirl.families import mlp as mlp_family
 from jaxirl.pipeline import index, stack
@@ -57,7 +69,7 @@ def _finite(metrics):
     return all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(metrics))
 
 
-@pytest.mark.parametrize("name", methods.METHODS)
+@pytest.mark.parametrize("name", methods.method_names())
 def test_each_method_runs_a_tiny_epoch_under_jit_and_vmap(name, run_data):
     step, init, expert = _method(name, run_data)
     single, m1 = jax.jit(step)(init(0), expert)
@@ -130,7 +142,7 @@ def test_airl_policy_reward_is_f_minus_log_pi_and_g_is_a_state_reward(run_data):
     m = adversarial.make_adversarial(static, adversarial.AdversarialConfig("airl"))
     expert = adversarial.expert_data(run_data)
     params = m.init_params(jax.random.key(0), expert)
-    b = adversarial._Batch(jnp.asarray(expert.obs[:5]), jnp.asarray(expert.actions[:5]),
+    b = adversarial.Batch(jnp.asarray(expert.obs[:5]), jnp.asarray(expert.actions[:5]),
                            jnp.asarray(expert.next_obs[:5]),
                            jnp.asarray(expert.terminated[:5]), jnp.full((5,), -0.3))
     g_s, h_s, h_next = adversarial.airl_terms(params, b.obs, b.next_obs)
@@ -152,7 +164,7 @@ def test_gail_reward_forms(run_data):
         m = adversarial.make_adversarial(
             static, adversarial.AdversarialConfig("gail", gail_reward=form))
         params = m.init_params(jax.random.key(0), expert)
-        b = adversarial._Batch(jnp.asarray(expert.obs[:8]),
+        b = adversarial.Batch(jnp.asarray(expert.obs[:8]),
                                jnp.asarray(expert.actions[:8]), None, None, None)
         rs[form] = m.policy_reward(params, b)
     d = jax.nn.sigmoid(rs["logit"])
@@ -176,7 +188,7 @@ def test_absorbing_state_value_shifts_the_policy_reward(kind, run_data):
     # episode (PPO's terminal value 0) is worth r(abs) relative to living.
     static = _static()
     expert = adversarial.expert_data(run_data)
-    b = adversarial._Batch(jnp.asarray(expert.obs[:6]), jnp.asarray(expert.actions[:6]),
+    b = adversarial.Batch(jnp.asarray(expert.obs[:6]), jnp.asarray(expert.actions[:6]),
                            jnp.asarray(expert.next_obs[:6]),
                            jnp.asarray(expert.terminated[:6]), jnp.full((6,), -0.7))
     r = {}
@@ -193,6 +205,22 @@ def test_absorbing_state_value_shifts_the_policy_reward(kind, run_data):
         g = adversarial.recovered_reward(params)
         g_s, _, _ = adversarial.airl_terms(params, b.obs, b.next_obs)
         np.testing.assert_allclose(jaxirl.reward(g, b.obs), g_s + 2.0, rtol=1e-5)
+
+
+def test_recovered_reward_of_stacked_params_is_each_rows(run_data):
+    # A sweep's AIRL rewards are stacked over seeds: the head's bias [N, 1] shifts by
+    # each row's own absorbing logit [N] (a broadcast to [N, N] failed every AIRL
+    # sweep of more than one seed).
+    m = adversarial.make_adversarial(_static(), adversarial.AdversarialConfig("airl"))
+    expert = adversarial.expert_data(run_data)
+    rows = [m.init_params(jax.random.key(s), expert)._replace(absorbing=jnp.float32(a))
+            for s, a in ((0, -2.0), (1, 0.5), (2, 1.5))]
+    stacked = adversarial.recovered_reward(stack(rows))
+    obs = jnp.asarray(expert.obs[:4])
+    for i, row in enumerate(rows):
+        want = jaxirl.reward(adversarial.recovered_reward(row), obs)
+        np.testing.assert_allclose(jaxirl.reward(index(stacked, i), obs), want,
+                                   rtol=1e-6)
 
 
 def test_absorbing_epoch_counts_the_policys_terminations(run_data):
@@ -258,6 +286,52 @@ def test_cli_method_writes_the_run_directory(method, demo_file, tmp_path, capsys
     assert "scored:" in capsys.readouterr().out
 
 
+def _toy_method():
+    """A sixth method defined here alone: polynomial features whose reward never moves
+    (frozen hyperparameters), scored by a fresh policy on that reward."""
+    from jaxirl.methods import Method, Setup
+    from jaxirl.methods.shared import initial_states
+    from jaxirl.methods.poly import learned_reward
+
+    def setup(cfg, data, seeds=None):
+        m = pipeline.make_machine(cfg, POLY)
+        poly = widths.init_poly(data.fit_obs)
+        hp = irl.frozen(pipeline.run_hparams(cfg, False))
+        return Setup(m, initial_states(lambda k: m.irl.init(k, poly, hp), cfg, seeds),
+                     data.expert)
+
+    return Method(name="toy", label="toy frozen reward", short="toy",
+                  scored_policy="learned_reward_policy", setup=setup,
+                  learned_reward=learned_reward, features="poly")
+
+
+def test_a_new_method_is_one_value(demo_file, tmp_path, monkeypatch, capsys):
+    # Registered, the toy method runs through both commands and the one run and
+    # sweep, with nothing else changed; its reward is the initial one.
+    from jaxirl import methods as m
+    from jaxirl import sweep
+
+    toy = _toy_method()
+    monkeypatch.setitem(m.base._METHODS, "toy", toy)
+    out = tmp_path / "toy"
+    assert train.main(["--demos", demo_file, "--method", "toy", "--out", str(out),
+                       "--no-controls", *TINY]) == 0
+    row = json.load(open(out / "table_row.json"))
+    assert row["method"] == "toy" and row["label"] == "toy frozen reward"
+    assert set(row["returns"]) == {"expert", "irl_policy", "learned_reward_policy",
+                                   "random_policy"}
+    assert "toy frozen reward" in capsys.readouterr().out
+    saved = jaxirl.load_reward_params(out)
+    init = widths.init_poly(pipeline.load_data(RunConfig(demos=demo_file).resolved())
+                            .fit_obs)
+    np.testing.assert_array_equal(saved.weights, init.weights)
+    sw = tmp_path / "sweep"
+    assert sweep.main(["--demos", demo_file, "--methods", "toy", "--seeds", "2",
+                       "--out", str(sw), *TINY]) == 0
+    table = open(sw / "table.md").read()
+    assert "| toy |" in table, table
+
+
 def test_resumed_gail_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch):
     from jaxirl import checkpoint
 
@@ -292,7 +366,7 @@ def test_default_method_is_rbf_and_out_dirs_name_the_method():
     gail = RunConfig(env="seals/CartPole-v0", method="gail").resolved()
     assert gail.out.endswith("seals-CartPole-v0-gail-s0")
     assert gail.epochs == 2 * cfg.epochs
-    assert RunConfig.from_dict(gail.to_dict()) == gail
+    assert RunConfig.from_dict(gail.to_dict()).resolved() == gail
 
 
 # ------------------------------------------------------------------------- slow
@@ -303,7 +377,7 @@ def test_gail_reaches_the_expert_on_seals_cartpole(tmp_path):
     # expert's return over 100 gymnasium episodes.
     cfg = RunConfig(env="seals/CartPole-v0", method="gail",
                     out=str(tmp_path / "gail")).resolved()
-    row = methods.run(cfg, progress=False)
+    row = runs.run(cfg, progress=False)
     r = row["returns"]
     assert r["irl_policy"]["mean"] >= 0.95 * r["expert"]["mean"], r
 
@@ -313,7 +387,7 @@ def test_gail_reward_is_the_logit_where_episodes_terminate():
     # logit there, the original's reward on fixed-horizon tasks or with --no-absorbing.
     def reward_of(**kw):
         cfg = RunConfig(method="gail", **kw).resolved()
-        return methods.adversarial_machine(cfg, "gail").irl.adv.gail_reward
+        return methods.adversarial_machine(cfg, adversarial.GAIL).irl.adv.gail_reward
 
     assert reward_of(env="Acrobot-v1") == "logit"
     assert reward_of(env="seals/CartPole-v0") == "softplus"

@@ -91,7 +91,8 @@ def test_cached_demonstrations_are_keyed_by_what_made_them(tmp_path):
     from jaxirl import pipeline
     from jaxirl.run_config import RunConfig
 
-    other = dataclasses.replace(SPEC, ppo={**SPEC.ppo, "num_updates": 7})
+    other = dataclasses.replace(SPEC, defaults=dataclasses.replace(
+        SPEC.defaults, ppo={**SPEC.ppo, "num_updates": 7}))
     path = lambda spec, **kw: pipeline.demos_path(  # noqa: E731
         RunConfig(env=spec, cache_dir=str(tmp_path), **kw).resolved())
     assert path(SPEC) == path(SPEC)

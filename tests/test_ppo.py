@@ -22,6 +22,7 @@ import envs
 
 from envs import gymnasium_adapter
 from jaxirl import ppo
+from jaxirl.evaluation import as_numpy_policy
 from jaxirl.types import Transition
 
 TINY = ppo.PPOConfig(
@@ -323,7 +324,7 @@ def test_policies_shapes_and_numpy_adapter():
         ppo.make_policy("CartPole-v1", TINY, deterministic=False)(
             state, jnp.zeros((1, 4))
         )
-    npol = ppo.as_numpy_policy("CartPole-v1", TINY, state, deterministic=False, seed=1)
+    npol = as_numpy_policy("CartPole-v1", TINY, state, deterministic=False, seed=1)
     eps = gymnasium_adapter.run_episodes("CartPole-v1", npol, 3, seed=0, max_steps=5)
     assert [len(x) for x in eps.actions] == [5, 5, 5]
 
@@ -364,7 +365,7 @@ def test_cartpole_reaches_500_in_gymnasium_three_seeds():
     for i in range(3):
         state = jax.tree.map(lambda x, i=i: x[i], states)
         returns = gymnasium_adapter.evaluate_policy(
-            name, ppo.as_numpy_policy(name, cfg, state), 100, seed=1000 * i
+            name, as_numpy_policy(name, cfg, state), 100, seed=1000 * i
         )
         means.append(returns.mean())
     # Which seed falls short, if one does, depends on the CPU's vector instructions
@@ -381,7 +382,7 @@ def test_seals_cartpole_expert_in_gymnasium():
     init, train = ppo.make_ppo(name, cfg)
     state, _ = jax.jit(lambda k: train(init(k), None))(jax.random.key(0))
     returns = gymnasium_adapter.evaluate_policy(
-        name, ppo.as_numpy_policy(name, cfg, state), 100, seed=0
+        name, as_numpy_policy(name, cfg, state), 100, seed=0
     )
     assert returns.mean() >= 495.0, returns.mean()
 
@@ -393,7 +394,7 @@ def test_pendulum_expert_in_gymnasium():
     init, train = ppo.make_ppo(name, cfg)
     state, _ = jax.jit(lambda k: train(init(k), None))(jax.random.key(0))
     returns = gymnasium_adapter.evaluate_policy(
-        name, ppo.as_numpy_policy(name, cfg, state), 100, seed=0
+        name, as_numpy_policy(name, cfg, state), 100, seed=0
     )
     # Value iteration on a fine grid gives about -137 over random starts; the target
     # is -150 (rl-zoo's tuned TD3 / SAC reach about -150 to -160).

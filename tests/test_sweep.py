@@ -10,7 +10,8 @@ import pytest
 
 from jaxirl import methods, pipeline, runs, sweep, train, widths
 from jaxirl.families import RBF
-from jaxirl.run_config import RunConfig, run_keys
+from jaxirl.run_config import RunConfig
+from jaxirl.seeds import run_keys
 
 SETTINGS = dict(epochs=2, ppo_updates=3, eval_episodes=2, baseline=False)
 
@@ -135,9 +136,10 @@ def test_methods_argument(demo_file, capsys):
     # 'all', and jaxirl.train's default epochs (twice the environment's for gail, airl).
     args = sweep.build_parser().parse_args(["--env", "CartPole-v1", "--methods", "all"])
     cfg = sweep.config_from_args(args)
-    assert cfg.methods == methods.METHODS
+    assert cfg.methods == methods.method_names()
     e = cfg.run.epochs
-    assert cfg.method_epochs == {"poly": e, "gail": 2 * e, "airl": 2 * e, "bc": e}
+    assert cfg.method_epochs == {"rbf": e, "poly": e, "gail": 2 * e, "airl": 2 * e,
+                                 "bc": e}
     assert runs.method_config(cfg, "gail").epochs == 2 * e
     assert sweep.config_from_args(sweep.build_parser().parse_args([])).methods == ("rbf",)
 

@@ -5,7 +5,8 @@ One PPO for every environment of ``envs``, with discrete (categorical) or contin
 the action) actions; ``env`` below is a registered name (``envs.env_names()``) or an
 ``EnvSpec``, whose ``ppo`` field holds its tuned defaults. A whole run of
 ``config.num_updates`` updates is one ``lax.scan``, so it jits, vmaps over seeds and
-over reward parameters::
+over reward parameters (``make_learner`` gives the pieces of one update, ``collect``
+and ``learn(state, collected, reward)``, for a reward of whole transitions)::
 
     init, train = make_ppo(env, default_config(env))
     state = jax.jit(init)(jax.random.key(0))
@@ -31,8 +32,9 @@ warm_start=True)``) or an ``anneal_horizon`` that covers all calls.
 Modules (brax's ``training/agents/ppo`` layout): ``config`` (``PPOConfig``, defaults,
 optimiser), ``stats`` (running normalisation statistics), ``networks`` (actor-critic,
 action distributions, ``make_policy``), ``losses`` (``compute_ppo_loss``,
-``compute_gae``), ``rollout`` (the one env-step function, ``rollout``), ``train``
-(``PPOState``, ``make_ppo``) and ``policy`` (host side: ``as_numpy_policy``).
+``compute_gae``), ``rollout`` (the one env-step function, ``rollout``) and ``train``
+(``PPOState``, ``make_ppo``). All pure JAX; a trained policy as a host callable for the
+gymnasium originals is ``jaxirl.evaluation.as_numpy_policy``.
 """
 
 from jaxirl.ppo.config import (
@@ -47,27 +49,53 @@ from jaxirl.ppo.losses import (
     compute_ppo_loss,
     discounted_returns,
 )
-from jaxirl.ppo.networks import ActorCritic, PolicyParams, make_policy, orthogonal
-from jaxirl.ppo.policy import as_numpy_policy
-from jaxirl.ppo.rollout import make_rollout, rollout
+from jaxirl.ppo.networks import (
+    ActorCritic,
+    PolicyParams,
+    entropy,
+    log_prob,
+    make_network,
+    make_policy,
+    orthogonal,
+)
+from jaxirl.ppo.rollout import (
+    first_episode_weights,
+    first_episodes_return,
+    make_rollout,
+    rollout,
+)
 from jaxirl.ppo.stats import RunningStats, init_stats, normalize_obs, update_stats
-from jaxirl.ppo.train import PPOState, RewardFn, make_ppo
+from jaxirl.ppo.train import (
+    Collected,
+    PPOLearner,
+    PPOState,
+    RewardFn,
+    make_learner,
+    make_ppo,
+)
 
 __all__ = [
     "ActorCritic",
+    "Collected",
     "PPOBatch",
     "PPOConfig",
+    "PPOLearner",
     "PPOState",
     "PolicyParams",
     "RewardFn",
     "RunningStats",
-    "as_numpy_policy",
     "compute_gae",
     "compute_ppo_loss",
     "default_config",
     "discounted_returns",
+    "entropy",
+    "first_episode_weights",
+    "first_episodes_return",
     "init_stats",
     "learning_rate",
+    "log_prob",
+    "make_learner",
+    "make_network",
     "make_optimizer",
     "make_policy",
     "make_ppo",

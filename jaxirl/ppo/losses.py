@@ -14,7 +14,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxirl.ppo.config import PPOConfig
-from jaxirl.ppo.networks import _entropy, _log_prob
+from jaxirl.ppo.networks import entropy as policy_entropy
+from jaxirl.ppo.networks import log_prob
 from jaxirl.types import PyTree
 
 
@@ -66,7 +67,7 @@ def compute_ppo_loss(
       and ``clip_frac`` (fraction of ``|ratio - 1| > clip_eps``), all ``[]``.
     """
     pi, value = apply_fn(params, mb.obs_in)
-    logp = _log_prob(discrete, pi, mb.action)
+    logp = log_prob(discrete, pi, mb.action)
     log_ratio = logp - mb.logp
     ratio = jnp.exp(log_ratio)
     adv = (mb.advantage - mb.advantage.mean()) / (mb.advantage.std() + 1e-8)
@@ -79,13 +80,13 @@ def compute_ppo_loss(
         )
         v_err = jnp.maximum(v_err, jnp.square(v_clip - mb.target))
     value_loss = 0.5 * jnp.mean(v_err)
-    entropy = jnp.mean(_entropy(discrete, pi))
-    total = actor_loss + config.vf_coef * value_loss - config.ent_coef * entropy
+    ent = jnp.mean(policy_entropy(discrete, pi))
+    total = actor_loss + config.vf_coef * value_loss - config.ent_coef * ent
     aux = {
         "total_loss": total,
         "actor_loss": actor_loss,
         "value_loss": value_loss,
-        "entropy": entropy,
+        "entropy": ent,
         "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
         "clip_frac": jnp.mean(jnp.abs(ratio - 1.0) > config.clip_eps),
     }

@@ -112,7 +112,7 @@ class ActorCritic(nn.Module):
         return (head, log_std), value
 
 
-def _make_network(env: str | EnvSpec, config: PPOConfig) -> tuple[ActorCritic, Env]:
+def make_network(env: str | EnvSpec, config: PPOConfig) -> tuple[ActorCritic, Env]:
     """The ``ActorCritic`` for ``env`` and the bare environment it was sized from."""
     base = envs.make(env)
     net = ActorCritic(
@@ -140,7 +140,7 @@ def _mode(discrete: bool, pi) -> jax.Array:
     return pi[0]
 
 
-def _log_prob(discrete: bool, pi, action: jax.Array) -> jax.Array:
+def log_prob(discrete: bool, pi, action: jax.Array) -> jax.Array:
     if discrete:
         logp = jax.nn.log_softmax(pi)
         return jnp.take_along_axis(logp, action[..., None], axis=-1)[..., 0]
@@ -149,7 +149,7 @@ def _log_prob(discrete: bool, pi, action: jax.Array) -> jax.Array:
     return jnp.sum(-0.5 * z**2 - log_std - 0.5 * _LOG_2PI, axis=-1)
 
 
-def _entropy(discrete: bool, pi) -> jax.Array:
+def entropy(discrete: bool, pi) -> jax.Array:
     if discrete:
         logp = jax.nn.log_softmax(pi)
         return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
@@ -159,7 +159,7 @@ def _entropy(discrete: bool, pi) -> jax.Array:
 
 
 # --------------------------------------------------------------------------- policies
-def _as_policy_params(x: PPOState | PolicyParams) -> PolicyParams:
+def as_policy_params(x: PPOState | PolicyParams) -> PolicyParams:
     """``x`` itself if ``PolicyParams``, else ``x.policy_params`` (a ``PPOState``)."""
     if isinstance(x, PolicyParams):
         return x
@@ -207,7 +207,7 @@ def make_policy(
       float32 (continuous, clipped to the spec's ``action_bounds``, as the training
       env clips them). Jittable.
     """
-    network, base = _make_network(env, config)
+    network, base = make_network(env, config)
     discrete = is_discrete(base)
     low, high = envs.get_spec(env).action_bounds
 
@@ -218,7 +218,7 @@ def make_policy(
     ) -> jax.Array:
         if key is None and not deterministic:
             raise ValueError("a stochastic policy needs a key")
-        pp = _as_policy_params(state_or_params)
+        pp = as_policy_params(state_or_params)
         action = _act(network.apply, config, discrete, deterministic, pp, obs, key)[-1]
         return action if discrete else jnp.clip(action, low, high)
 

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 from brax.envs.base import Env
 from brax.envs.base import State as EnvState
 
@@ -19,9 +20,9 @@ from envs.spec import EnvSpec, is_discrete
 from jaxirl.ppo.config import PPOConfig
 from jaxirl.ppo.networks import (
     _act,
-    _as_policy_params,
-    _log_prob,
-    _make_network,
+    as_policy_params,
+    log_prob,
+    make_network,
 )
 from jaxirl.ppo.state import PolicyParams, PPOState
 from jaxirl.types import PRNGKey, Transition
@@ -85,7 +86,7 @@ def make_env_step(
             obs=obs,
             obs_in=obs_in,
             action=action,
-            logp=_log_prob(discrete, pi, action),
+            logp=log_prob(discrete, pi, action),
             value=value,
             true_reward=nxt.reward,
             terminated=nxt.done * (1.0 - trunc),
@@ -160,8 +161,8 @@ def rollout(
     Returns:
       A ``Transition`` with ``[T, B, ...]`` fields.
     """
-    pp = _as_policy_params(ppo_state)
-    network, base = _make_network(env, config)
+    pp = as_policy_params(ppo_state)
+    network, base = make_network(env, config)
     train_env = envs.make_training_env(env, num_envs)
     step = make_env_step(
         train_env, network.apply, config, is_discrete(base), deterministic
@@ -190,3 +191,22 @@ def make_rollout(
         return rollout(env, config, ppo_state, key, num_envs, num_steps, deterministic)
 
     return fn
+
+
+def first_episode_weights(traj) -> jax.Array:
+    """``[T, B]`` 1 up to and including each env's first episode end, 0 after."""
+    ended = jnp.maximum(traj.done, traj.truncation)
+    before = jnp.cumsum(ended, axis=0) - ended  # episode ends strictly before t
+    return (before == 0).astype(jnp.float32)
+
+
+def first_episodes_return(traj: Transition, weights: jax.Array | None = None):
+    """``[]`` the mean true return of a fresh-reset rollout's first episodes (capped
+    at its ``T`` steps): every method's ``rollout_return``.
+
+    Args:
+      traj: a ``rollout``'s ``[T, B]`` transitions.
+      weights: ``first_episode_weights(traj)``, where the caller has it already.
+    """
+    weights = first_episode_weights(traj) if weights is None else weights
+    return (traj.reward * weights).sum() / jnp.maximum(weights[0].size, 1)

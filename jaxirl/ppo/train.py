@@ -1,16 +1,18 @@
 """``make_ppo``: PPO's pure ``init`` and ``train``, a whole run in one ``lax.scan``.
 
-One update is: a rollout (``rollout.collect``), the optimised reward (injected or
-true, scaled, optionally normalised), GAE (``losses.compute_gae``), then
-``update_epochs`` shuffled passes of minibatch gradient steps on
-``losses.compute_ppo_loss``.
+One update is ``make_learner``'s two public pieces: ``collect`` (a rollout under the
+current policy, ``rollout.collect``, and the critic's values after it), then
+``learn`` on a given reward (scaled, optionally normalised, GAE by
+``losses.compute_gae``, ``update_epochs`` shuffled passes of minibatch gradient steps
+on ``losses.compute_ppo_loss``). ``make_ppo``'s reward is injected (a function of the
+pre-step state) or the environment's; the adversarial methods call ``collect`` and
+``learn`` themselves with a reward of whole transitions.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -25,7 +27,7 @@ from jaxirl.ppo.losses import (
     compute_ppo_loss,
     discounted_returns,
 )
-from jaxirl.ppo.networks import _make_network
+from jaxirl.ppo.networks import make_network
 from jaxirl.ppo.rollout import Step, collect, make_env_step
 from jaxirl.ppo.state import PPOState
 from jaxirl.ppo.stats import RunningStats, init_stats, normalize_obs, update_stats
@@ -135,56 +137,119 @@ def _metrics(
     return metrics
 
 
-def _update(
-    state: PPOState,
-    reward_params: Any,
-    *,
-    apply_fn: Callable,
-    env_step: Callable,
-    tx: optax.GradientTransformation,
-    config: PPOConfig,
-    discrete: bool,
-    reward_fn: RewardFn | None,
-) -> tuple[PPOState, dict[str, jax.Array]]:
-    """One PPO update: rollout, optimised reward, GAE, ``update_epochs`` passes."""
-    key, k_roll, k_epochs = jax.random.split(state.key, 3)
-    pp = state.policy_params
-    env_state, traj = collect(env_step, pp, state.env_state, k_roll, config.num_steps)
-    _, next_values = apply_fn(
-        pp.params, normalize_obs(config, pp.obs_norm, traj.final_obs)
-    )
-    reward = _optimised_reward(reward_fn, reward_params, traj)
-    scaled, ret_stats, disc_ret = _normalise_reward(
-        config, reward * config.reward_scale, traj.episode_done, state
-    )
-    adv, target = compute_gae(
-        scaled,
-        traj.value,
-        next_values,
-        traj.terminated,
-        traj.episode_done,
-        config.gamma,
-        config.gae_lambda,
-    )
-    batch = PPOBatch(traj.obs_in, traj.action, traj.logp, traj.value, adv, target)
-    batch = jax.tree.map(lambda x: x.reshape((config.batch_size, *x.shape[2:])), batch)
-    params, opt_state, aux = _run_epochs(
-        apply_fn, discrete, tx, config, pp.params, state.opt_state, k_epochs, batch
-    )
-    obs_norm = pp.obs_norm
-    if config.normalize_obs:
-        obs_norm = update_stats(obs_norm, traj.obs)
-    new_state = state._replace(
-        params=params,
-        opt_state=opt_state,
-        env_state=env_state,
-        obs_norm=obs_norm,
-        return_norm=ret_stats,
-        discounted_return=disc_ret,
-        key=key,
-        update_step=state.update_step + 1,
-    )
-    return new_state, _metrics(config, aux, traj, reward, state.update_step)
+class Collected(NamedTuple):
+    """One update's rollout under the current policy, before any learning.
+
+    Attributes:
+      traj: ``Step`` of ``[T, B, ...]`` arrays (``T = num_steps``, ``B = num_envs``).
+      next_values: ``[T, B]`` the critic's values of ``traj.final_obs``.
+      env_state: the training environments after the rollout.
+      key: the state's key once this update is done.
+      k_epochs: the key of the update's minibatch shuffles.
+    """
+
+    traj: Step
+    next_values: jax.Array
+    env_state: Any
+    key: PRNGKey
+    k_epochs: PRNGKey
+
+
+class PPOLearner(NamedTuple):
+    """PPO's public pieces, as brax exposes its training networks.
+
+    ``collect(state) -> Collected`` rolls the training environments out under the
+    current policy; ``learn(state, collected, reward [T, B]) -> (state, metrics)``
+    is one update on that rollout for a given reward (scaled, optionally normalised,
+    GAE, ``update_epochs`` passes). A method whose reward needs more than the
+    pre-step state (GAIL's ``D(s, a)``, AIRL's ``f(s, a, s')``) computes it from
+    ``collected.traj`` between the two.
+    """
+
+    init: Callable[[PRNGKey], PPOState]
+    collect: Callable[[PPOState], Collected]
+    learn: Callable[[PPOState, Collected, jax.Array], tuple[PPOState, dict]]
+    network: Any
+    discrete: bool
+    config: PPOConfig
+    env: Any  # the base environment (its observation and action sizes)
+
+
+def make_learner(env: str | EnvSpec, config: PPOConfig) -> PPOLearner:
+    """Builds ``PPOLearner`` (``init``, ``collect``, ``learn``) of ``env``.
+
+    Args:
+      env: a registered name or an ``EnvSpec``, trained in ``envs.make_training_env``.
+      config: static settings.
+    """
+    network, base = make_network(env, config)
+    discrete = is_discrete(base)
+    obs_size = int(base.observation_size)
+    train_env = envs.make_training_env(env, config.num_envs)
+    tx = make_optimizer(config)
+    env_step = make_env_step(train_env, network.apply, config, discrete)
+
+    def init(key: PRNGKey) -> PPOState:
+        k_net, k_env, key = jax.random.split(key, 3)
+        params = network.init(k_net, jnp.zeros((1, obs_size), jnp.float32))
+        return PPOState(
+            params=params,
+            opt_state=tx.init(params),
+            env_state=train_env.reset(k_env),
+            obs_norm=init_stats(obs_size),
+            return_norm=init_stats(1),
+            discounted_return=jnp.zeros((config.num_envs,), jnp.float32),
+            key=key,
+            update_step=jnp.zeros((), jnp.int32),
+        )
+
+    def collect_(state: PPOState) -> Collected:
+        key, k_roll, k_epochs = jax.random.split(state.key, 3)
+        pp = state.policy_params
+        env_state, traj = collect(env_step, pp, state.env_state, k_roll,
+                                  config.num_steps)
+        _, next_values = network.apply(
+            pp.params, normalize_obs(config, pp.obs_norm, traj.final_obs)
+        )
+        return Collected(traj, next_values, env_state, key, k_epochs)
+
+    def learn(state: PPOState, c: Collected, reward: jax.Array):
+        traj = c.traj
+        scaled, ret_stats, disc_ret = _normalise_reward(
+            config, reward * config.reward_scale, traj.episode_done, state
+        )
+        adv, target = compute_gae(
+            scaled,
+            traj.value,
+            c.next_values,
+            traj.terminated,
+            traj.episode_done,
+            config.gamma,
+            config.gae_lambda,
+        )
+        batch = PPOBatch(traj.obs_in, traj.action, traj.logp, traj.value, adv, target)
+        batch = jax.tree.map(lambda x: x.reshape((config.batch_size, *x.shape[2:])),
+                             batch)
+        params, opt_state, aux = _run_epochs(
+            network.apply, discrete, tx, config, state.params, state.opt_state,
+            c.k_epochs, batch,
+        )
+        obs_norm = state.obs_norm
+        if config.normalize_obs:
+            obs_norm = update_stats(obs_norm, traj.obs)
+        new_state = state._replace(
+            params=params,
+            opt_state=opt_state,
+            env_state=c.env_state,
+            obs_norm=obs_norm,
+            return_norm=ret_stats,
+            discounted_return=disc_ret,
+            key=c.key,
+            update_step=state.update_step + 1,
+        )
+        return new_state, _metrics(config, aux, traj, reward, state.update_step)
+
+    return PPOLearner(init, collect_, learn, network, discrete, config, base)
 
 
 def make_ppo(
@@ -209,39 +274,14 @@ def make_ppo(
       ``total_loss``, ``actor_loss``, ``value_loss``, ``entropy``, ``approx_kl``,
       ``clip_frac``, ``lr``. Both are pure: wrap them in ``jax.jit`` / ``jax.vmap``.
     """
-    network, base = _make_network(env, config)
-    discrete = is_discrete(base)
-    obs_size = int(base.observation_size)
-    train_env = envs.make_training_env(env, config.num_envs)
-    tx = make_optimizer(config)
-    update = functools.partial(
-        _update,
-        apply_fn=network.apply,
-        env_step=make_env_step(train_env, network.apply, config, discrete),
-        tx=tx,
-        config=config,
-        discrete=discrete,
-        reward_fn=reward_fn,
-    )
-
-    def init(key: PRNGKey) -> PPOState:
-        k_net, k_env, key = jax.random.split(key, 3)
-        params = network.init(k_net, jnp.zeros((1, obs_size), jnp.float32))
-        return PPOState(
-            params=params,
-            opt_state=tx.init(params),
-            env_state=train_env.reset(k_env),
-            obs_norm=init_stats(obs_size),
-            return_norm=init_stats(1),
-            discounted_return=jnp.zeros((config.num_envs,), jnp.float32),
-            key=key,
-            update_step=jnp.zeros((), jnp.int32),
-        )
+    learner = make_learner(env, config)
 
     def train(ppo_state: PPOState, reward_params: Any) -> tuple[PPOState, dict]:
-        def body(state, _):  # one PPO update: rollout, GAE, epochs
-            return update(state, reward_params)
+        def body(state, _):  # one PPO update: rollout, the reward, GAE, epochs
+            c = learner.collect(state)
+            return learner.learn(state, c, _optimised_reward(reward_fn, reward_params,
+                                                             c.traj))
 
         return jax.lax.scan(body, ppo_state, None, config.num_updates)
 
-    return init, train
+    return learner.init, train

@@ -1,25 +1,20 @@
 """Train PPO experts on the true reward and record demonstrations (host side).
 
-    python -m jaxirl.experts --env ENV --out runs/demos.npz
-    python -m jaxirl.experts --env ENV --episodes 10 --max-steps 200 --seed 1 \\
-        --out runs/demos.npz
+The library; its command line, ``python -m jaxirl.experts``, is ``__main__.py``.
 
-The expert is ``jaxirl.ppo`` with ``ppo.default_config(env)`` (``--steps`` overrides the
+The expert is ``jaxirl.ppo`` with ``ppo.default_config(env)`` (``steps`` overrides the
 number of training environment steps), trained in the JAX port, then evaluated in the
 gymnasium original (100 episodes, greedy policy, gymnasium seeds ``100000 + 1000 *
 seed + i``), and the demonstrations are recorded in the gymnasium original with the
-greedy policy (seeds ``seed + i``) and written by ``jaxirl.demos.save_demos``.
-The number and length of the episodes default to the environment spec's
-(``envs.IRLDefaults``: the report's settings where it has them).
+greedy policy (seeds ``seed + i``) and written by ``jaxirl.demos.save_demos``
+(``make_demos``). The number and length of the episodes default to the environment
+spec's (``envs.IRLDefaults``: the report's settings where it has them).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
-import os
-import sys
 import time
 
 import jax
@@ -29,7 +24,8 @@ import envs
 from envs import episodes as episodes_lib
 from jaxirl import demos as demos_lib
 from jaxirl import ppo
-from jaxirl.errors import USER_ERRORS, UserError
+from jaxirl.errors import UserError
+from jaxirl.evaluation import as_numpy_policy
 
 EVAL_EPISODES = 100
 DEMONSTRATORS = ("ppo", "scripted")
@@ -96,7 +92,7 @@ def train_expert(
     init, train = ppo.make_ppo(env_name, cfg)
     run = jax.jit(lambda key: train(init(key), None)[0])
     state = jax.block_until_ready(run(jax.random.key(seed)))
-    policy = ppo.as_numpy_policy(env_name, cfg, state)
+    policy = as_numpy_policy(env_name, cfg, state)
     returns = episodes_lib.evaluate_policy(
         env_name, policy, eval_episodes, seed=_eval_seed(seed)
     )
@@ -154,11 +150,29 @@ def with_obs_noise(eps, sigma: float, seed: int):
     return eps._replace(observations=noisy)
 
 
-def _check_noise(action_noise: float, obs_noise: float) -> None:
+def check_noise(action_noise: float, obs_noise: float) -> None:
     if not 0.0 <= action_noise <= 1.0:
         raise UserError(f"--action-noise must be in [0, 1], got {action_noise}")
     if not (np.isfinite(obs_noise) and obs_noise >= 0.0):
         raise UserError(f"--obs-noise must be a finite number >= 0, got {obs_noise}")
+
+
+def _demonstrator(env_name: str, demonstrator: str, *, seed: int, steps: int | None,
+                  cfg: ppo.PPOConfig, expert: tuple[ppo.PPOState, np.ndarray] | None):
+    """``(policy, eval_returns, name, train_seconds)`` of ``make_demos``'s
+    demonstrator: the scripted controller, the given ``expert`` or a PPO expert
+    trained here (``train_seconds`` None unless trained here)."""
+    t0 = time.perf_counter()
+    train_seconds = None  # trained elsewhere, or not trained
+    if demonstrator == "scripted":
+        policy, eval_returns = scripted_demonstrator(env_name, seed)
+        return policy, eval_returns, _policy_name(policy), train_seconds
+    if expert is None:
+        expert = train_expert(env_name, seed, steps=steps)
+        train_seconds = round(time.perf_counter() - t0, 2)
+    state, eval_returns = expert
+    policy = as_numpy_policy(env_name, cfg, state)
+    return policy, eval_returns, "ppo, greedy", train_seconds
 
 
 def make_demos(
@@ -206,19 +220,11 @@ def make_demos(
             f"{', '.join(DEMONSTRATORS)}"
         )
     episodes, max_steps = demo_size(env_name, episodes, max_steps)
-    _check_noise(action_noise, obs_noise)
+    check_noise(action_noise, obs_noise)
     cfg = expert_config(env_name, steps)
-    t0 = time.perf_counter()
-    train_seconds = None  # trained elsewhere, or not trained
-    if demonstrator == "scripted":
-        policy, eval_returns = scripted_demonstrator(env_name, seed)
-        name = _policy_name(policy)
-    else:
-        if expert is None:
-            expert = train_expert(env_name, seed, steps=steps)
-            train_seconds = round(time.perf_counter() - t0, 2)
-        state, eval_returns = expert
-        policy, name = ppo.as_numpy_policy(env_name, cfg, state), "ppo, greedy"
+    policy, eval_returns, name, train_seconds = _demonstrator(
+        env_name, demonstrator, seed=seed, steps=steps, cfg=cfg, expert=expert
+    )
     eps = episodes_lib.run_episodes(
         env_name, with_action_noise(env_name, policy, action_noise, seed), episodes,
         seed=seed, max_steps=max_steps,
@@ -248,94 +254,3 @@ def make_demos(
         demos_lib.save_demos(out, demos)
     return demos
 
-
-class _ArgError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line on stderr, no usage dump or traceback
-        raise _ArgError(message)
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
-        prog="python -m jaxirl.experts",
-        description="Record demonstrations: from a PPO expert trained on the true "
-        "reward (default) or from the environment's scripted controller.",
-    )
-    p.add_argument("--env", required=True, help=f"one of {', '.join(envs.env_names())}")
-    p.add_argument("--out", required=True, help="output .npz path")
-    p.add_argument("--demonstrator", default="ppo", choices=DEMONSTRATORS,
-                   help="ppo: train a PPO expert (default); scripted: the "
-                   "environment's hand-written controller")
-    p.add_argument("--episodes", type=int, default=None,
-                   help="demo episodes (default: the environment's)")
-    p.add_argument("--max-steps", type=int, default=None,
-                   help="steps per demo episode (default: the environment's)")
-    p.add_argument("--seed", type=int, default=0, help="training and episode seed")
-    p.add_argument("--steps", type=int, default=None,
-                   help="PPO training env steps (default: the environment's budget)")
-    p.add_argument("--action-noise", type=float, default=0.0,
-                   help="fraction of the demonstrator's actions replaced by uniform "
-                   "random ones")
-    p.add_argument("--obs-noise", type=float, default=0.0,
-                   help="Gaussian noise on the recorded observations, in units of "
-                   "each coordinate's standard deviation")
-    return p
-
-
-def _check_out(path: str) -> None:
-    """Raises ``ValueError`` unless ``path`` is a file path in a writable folder."""
-    if path.endswith("/") or os.path.isdir(path):
-        raise UserError(f"--out {path!r} is a directory; give a file path")
-    out_dir = os.path.dirname(os.path.abspath(path))
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as err:
-        raise UserError(f"cannot create the directory of --out: {err}") from None
-    if not os.access(out_dir, os.W_OK):
-        raise UserError(f"--out directory {out_dir!r} is not writable")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """CLI entry point; returns the exit status (2 on bad arguments)."""
-    try:
-        args = _parser().parse_args(argv)
-    except _ArgError as err:
-        print(f"error: {err} (see --help)", file=sys.stderr)
-        return 2
-    try:
-        try:
-            envs.get_spec(args.env)
-        except ValueError as err:  # an unknown environment
-            raise UserError(str(err)) from None
-        _check_out(args.out)
-        expert_config(args.env, args.steps)
-        episodes, max_steps = demo_size(args.env, args.episodes, args.max_steps)
-        _check_noise(args.action_noise, args.obs_noise)
-        t0 = time.perf_counter()
-        demos = make_demos(
-            args.env, episodes=episodes, max_steps=max_steps, seed=args.seed,
-            out=args.out, steps=args.steps, demonstrator=args.demonstrator,
-            action_noise=args.action_noise, obs_noise=args.obs_noise,
-        )
-    except USER_ERRORS as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    m = demos.metadata
-    how = (f"trained {m['train_steps']} steps" if m["train_steps"] else m["policy"])
-    where = "gymnasium" if envs.get_spec(args.env).gym_id else "JAX-environment"
-    print(
-        f"{args.env}: expert {how}, ready in {time.perf_counter() - t0:.1f} s (compile "
-        f"included); {where} evaluation over {m['expert_eval_episodes']} episodes: "
-        f"{m['expert_mean_return']:.1f} +- {m['expert_std_return']:.1f}\n"
-        f"demonstrations: {demos.num_episodes} episodes x <= {max_steps} steps "
-        f"({demos.num_transitions} transitions), mean return "
-        f"{m['demo_mean_return']:.1f} +- {m['demo_std_return']:.1f} -> {args.out}"
-    )
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

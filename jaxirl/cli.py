@@ -1,0 +1,96 @@
+"""The flags both commands share, and the ``RunConfig`` they parse into.
+
+``python -m jaxirl.train`` and ``python -m jaxirl.sweep`` take the same run settings
+with the same defaults (``add_run_arguments``) and build their ``RunConfig`` the same
+way (``run_config``); each adds only what is its own (train: one method, one K, one
+width method, ``--resume``; sweep: several of each, seeds, chunks, processes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import envs
+from jaxirl.errors import UserError
+from jaxirl.run_config import DEFAULT_ENV, RunConfig
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The run settings of ``RunConfig`` that both commands take."""
+    a = p.add_argument
+    a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}")
+    a("--demos", help="demonstrations file (.npz, see jaxirl.demos); default: a cached "
+      "expert's, made on first use")
+    a("--demonstrator", default="ppo", choices=("ppo", "scripted"),
+      help="who makes the cached demonstrations (without --demos): a PPO expert or "
+      "the environment's scripted controller")
+    a("--expert-episodes", type=int, help="episodes of the generated demonstrations "
+      "(default: the environment's)")
+    a("--expert-steps", type=int, help="steps per generated demonstration episode "
+      "(default: the environment's); also the IRL rollout length")
+    a("--k-candidates", help="bandit arms, comma-separated (default: the "
+      "environment's)")
+    a("--bandit-trials", type=int, help="bandit pulls (default: the environment's)")
+    a("--coverage", type=float, default=0.5,
+      help="kernel widths are at least this fraction of the distance to the nearest "
+      "other centre (0: the raw width methods; see jaxirl.widths)")
+    a("--scale-floor", type=float,
+      help="the reward's standardised units are at least this fraction of the spread "
+      "of the environment's start states, per coordinate (a very steady "
+      "demonstrator otherwise gives a needle of a reward; 0: the expert's own std; "
+      "default: the environment's, 1 on the CartPoles, 0 elsewhere)")
+    a("--epochs", type=int, help="IRL epochs (default: the environment's, times the "
+      "method's epoch scale: twice for gail and airl)")
+    a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started; "
+      "default: the environment's)")
+    a("--rollout-envs", type=int, default=32, help="environments of each epoch's "
+      "rollout (the policy's feature expectations)")
+    a("--lr", type=float, default=1.0,
+      help="step size of the reward weights (the report's 0.01 leaves the reward too "
+      "weak for PPO: see README)")
+    a("--lr-decay", type=float, default=1.0, help="per-epoch decay of --lr")
+    a("--l2", type=float, default=0.0, help="L2 penalty on the reward weights")
+    a("--width-lr", type=float, default=0.05, help="Adam step of the learned log widths")
+    a("--width-reg", type=float, default=0.1,
+      help="pull of learned log widths toward their initial values")
+    a("--learn-centres", action="store_true", help="learned method: move centres too")
+    a("--absorbing", action=argparse.BooleanOptionalAction, default=None,
+      help="treat an episode's termination as entering an absorbing state for the "
+      "rest of the rollout's horizon and learn the reward's constant from it (DAC; "
+      "see jaxirl.losses). Default: on where the environment's episodes can "
+      "terminate (its spec's `terminates`)")
+    a("--seed", type=int, default=0, help="seed of everything (same seed, same numbers)")
+    a("--eval-episodes", type=int, default=100, help="episodes per evaluation")
+    a("--no-controls", dest="controls", action="store_false",
+      help="skip the constant- and random-reward controls (run by default)")
+    a("--no-baseline", dest="baseline", action="store_false",
+      help="skip the polynomial-feature baseline (run by default)")
+    a("--cache-dir", help="expert/demonstration cache (default $JAXIRL_CACHE or "
+      "~/.cache/jaxirl)")
+    a("--quiet", action="store_true", help="no progress bar")
+    a("--no-compile-cache", dest="compile_cache", action="store_false",
+      help="do not reuse or keep compiled programs (the persistent compilation "
+      "cache under $JAXIRL_CACHE/xla is on by default)")
+
+
+def ints(text: str | None, flag: str) -> tuple[int, ...] | None:
+    """Comma-separated integers of ``flag``; None for None or empty."""
+    if not text:
+        return None
+    try:
+        return tuple(int(c) for c in text.split(","))
+    except ValueError:
+        raise UserError(f"{flag} must be comma-separated integers, got {text!r}") from None
+
+
+def run_config(args: argparse.Namespace, **fields) -> RunConfig:
+    """The resolved ``RunConfig`` of parsed arguments (``fields`` on top)."""
+    names = {f.name for f in dataclasses.fields(RunConfig)}
+    kw = {k: v for k, v in vars(args).items() if k in names}
+    kw["k_candidates"] = ints(args.k_candidates, "--k-candidates")
+    kw.update(fields)
+    try:
+        return RunConfig(**kw).resolved()
+    except ValueError as e:  # an unknown environment
+        raise UserError(str(e)) from None
