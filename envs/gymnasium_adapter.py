@@ -279,12 +279,12 @@ def as_numpy_policy(
       key: None for a greedy policy; else the first key of the stream a stochastic
         policy draws from, split on the host at each call (the only mutable state).
     """
-    params = jax.tree.map(jnp.asarray, jax.device_get(params))
+    params = jax.device_put(jax.device_get(params))  # a transfer, not a program
     fn = policy
     stream = [key]
 
     def numpy_policy(obs: np.ndarray) -> np.ndarray:
-        obs = jnp.asarray(np.asarray(obs, np.float32))
+        obs = np.asarray(obs, np.float32)
         if stream[0] is None:
             return np.asarray(fn(params, obs))
         stream[0], sub = jax.random.split(stream[0])

@@ -58,7 +58,8 @@ def _is_key(x) -> bool:
     return isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
-def _to_host(tree):
+def to_host(tree):
+    """A pytree's arrays as numpy arrays on the host (keys as their key data)."""
     return jax.tree.map(
         lambda x: np.asarray(jax.random.key_data(x)) if _is_key(x) else np.asarray(x), tree
     )
@@ -66,12 +67,12 @@ def _to_host(tree):
 
 def to_bytes(tree) -> bytes:
     """msgpack bytes of a pytree of arrays (keys as key data)."""
-    return serialization.to_bytes(_to_host(jax.device_get(tree)))
+    return serialization.to_bytes(to_host(jax.device_get(tree)))
 
 
 def from_bytes(template, data: bytes, what: str = "checkpoint"):
     """Restores a pytree shaped like ``template``; checks every leaf's shape and dtype."""
-    host_template = _to_host(template)
+    host_template = to_host(template)
     try:
         restored = serialization.from_bytes(host_template, data)
     except Exception as e:  # msgpack/structure errors

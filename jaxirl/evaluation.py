@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Callable
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import envs
@@ -66,10 +66,12 @@ def reward_agreement(
     rng = np.random.default_rng(seed)
     out = {"corr_expert": None, "corr_grid": None, "epic": None}
     if spec.state_reward is not None:
-        x = jnp.asarray(expert_obs)
+        # host arrays into the jitted functions: eager conversions and indexing would
+        # compile a program each
+        x = np.asarray(expert_obs)
         out["corr_expert"] = _finite_or_none(_correlation(spec, params, x))
         if spec.grid_ranges is not None:
-            grid = jnp.asarray(spec.obs_grid())
+            grid = spec.obs_grid()
             out["corr_grid"] = _finite_or_none(_correlation(spec, params, grid))
     if transitions is not None and spec.transition_reward is not None:
         half = max_transitions // 2
@@ -78,9 +80,9 @@ def reward_agreement(
         for t in (transitions, rand):
             idx = rng.choice(len(t[0]), min(len(t[0]), half), replace=False)
             parts.append([np.asarray(a)[idx] for a in t])
-        obs, act, nxt = (jnp.asarray(np.concatenate(z)) for z in zip(*parts))
+        obs, act, nxt = (np.concatenate(z) for z in zip(*parts))
         cov = obs[rng.choice(len(obs), 512)]
-        cov_a = jnp.asarray(spec.random_actions(rng, 512))
+        cov_a = spec.random_actions(rng, 512)
         d = _epic(spec, float(gamma), params, obs, act, nxt, cov, cov_a)
         out["epic"] = _finite_or_none(d)
     return out
@@ -103,7 +105,9 @@ def _epic(spec, gamma, params, obs, act, nxt, cov, cov_a):
     )
 
 
-@functools.lru_cache(maxsize=8)
+_TRANSITIONS_LOCK = threading.Lock()
+
+
 def random_transitions(
     env: str | envs.EnvSpec, num_envs: int = 16, num_steps: int = 128, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,8 +120,15 @@ def random_transitions(
     Returns:
       ``(obs, actions, next_obs)`` numpy arrays of ``num_envs * num_steps`` rows
       (``next_obs`` is the true successor, before any auto-reset); cached, so a sweep
-      that evaluates many rewards simulates (and compiles) this once.
+      that evaluates many rewards simulates (and compiles) this once, and a run
+      whose baseline is scored on another thread at the same time waits for it.
     """
+    with _TRANSITIONS_LOCK:
+        return _random_transitions(env, num_envs, num_steps, seed)
+
+
+@functools.lru_cache(maxsize=8)
+def _random_transitions(env, num_envs: int, num_steps: int, seed: int):
     spec = envs.get_spec(env)
     rng = np.random.default_rng(seed)
     acts = spec.random_actions(rng, num_envs * num_steps)
@@ -132,7 +143,7 @@ def random_transitions(
     def run(key, acts):
         return jax.lax.scan(step, env.reset(key), acts)[1]
 
-    obs, nxt = run(jax.random.key(seed), jnp.asarray(acts))
+    obs, nxt = run(jax.random.key(seed), acts)
 
     def flat(x):
         x = np.asarray(x).reshape((-1,) + x.shape[2:])

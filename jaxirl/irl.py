@@ -155,10 +155,11 @@ def update_reward(
 
 
 class IRL(NamedTuple):
-    init: Callable[[PRNGKey, RewardParams, Hparams], IRLState]
+    init: Callable[..., IRLState]
     step: Callable[[IRLState, jax.Array], tuple[IRLState, dict]]
     cfg: StaticConfig
     family: RewardFamily
+    init_policy: Callable[[PRNGKey], ppo.PPOState]
 
 
 def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
@@ -169,8 +170,11 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
       family: the reward family (``jaxirl.families``: ``RBF``, ``POLY``, or your own).
 
     Returns:
-      ``IRL(init, step, cfg, family)``: ``init(key, reward_params, hparams) ->
-      IRLState`` and ``step(state, expert) -> (state, metrics)``, ``expert`` an
+      ``IRL(init, step, cfg, family, init_policy)``: ``init(key, reward_params,
+      hparams, ppo_state=None) -> IRLState`` (the policy ``init_policy`` of the first
+      of ``jax.random.split(key)``, unless ``ppo_state`` is that already: the same
+      for every family, so a host can compile it once for several) and
+      ``step(state, expert) -> (state, metrics)``, ``expert`` an
       ``Expert`` or the ``[N, d]`` expert states, where metrics hold ``gap``
       (``||mu_E - mu_R||``, before the update; with ``hp.absorbing`` the live
       fractions are one more feature), ``live`` (the rollout's live fraction; 1
@@ -183,13 +187,14 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
     ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=family.reward)
     roll = ppo.make_rollout(cfg.env_name, cfg.ppo, cfg.rollout_envs, cfg.rollout_steps)
 
-    def init(key: PRNGKey, reward_params: RewardParams, hp: Hparams) -> IRLState:
+    def init(key: PRNGKey, reward_params: RewardParams, hp: Hparams,
+             ppo_state: ppo.PPOState | None = None) -> IRLState:
         k_ppo, key = jax.random.split(key)
         return IRLState(
             reward_params=reward_params,
             init_reward_params=reward_params,
             opt_state=make_optimizer(family, reward_params, hp).init(reward_params),
-            ppo_state=ppo_init(k_ppo),
+            ppo_state=ppo_init(k_ppo) if ppo_state is None else ppo_state,
             hparams=hp,
             key=key,
             epoch=jnp.zeros((), jnp.int32),
@@ -231,4 +236,4 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
         )
         return new_state, metrics
 
-    return IRL(init=init, step=step, cfg=cfg, family=family)
+    return IRL(init=init, step=step, cfg=cfg, family=family, init_policy=ppo_init)

@@ -25,7 +25,6 @@ import os
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from flax import serialization, traverse_util
 
@@ -51,7 +50,7 @@ def metrics_row(epoch: int, metrics: dict) -> dict:
 def row_reward_params(row: dict, template):
     """The reward parameters of a metrics row, restored into ``template``'s pytree."""
     restored = serialization.from_state_dict(template, row["reward_params"])
-    return jax.tree.map(lambda t, x: jnp.asarray(x, t.dtype), template, restored)
+    return jax.tree.map(lambda t, x: np.asarray(x, t.dtype), template, restored)
 
 
 def read_metrics(run_dir: str) -> list[dict]:
@@ -98,7 +97,7 @@ def write_reward_figures(
         return
     obs_slice = spec.obs_slice()[0]
     grid = obs_slice.shape[:2]
-    flat = jnp.asarray(obs_slice.reshape(-1, obs_slice.shape[-1]))
+    flat = obs_slice.reshape(-1, obs_slice.shape[-1])
     on_flat = jax.jit(lambda p: reward(p, flat))
     picks = sorted({1, max(1, epochs // 2), epochs})
     on_slice = [
@@ -111,7 +110,7 @@ def write_reward_figures(
     )
     if spec.state_reward is None:
         return
-    true_slice = np.asarray(spec.state_reward(flat)).reshape(grid)
+    true_slice = np.asarray(jax.jit(spec.state_reward)(flat)).reshape(grid)
     plots.plot_expert_vs_learned(
         spec, true_slice, on_slice[-1], expert_obs,
         os.path.join(run_dir, "expert_vs_learned.png"),

@@ -4,7 +4,7 @@ Both commands run this, a single run being a sweep of one:
 
     data = load_data(cfg)                               # demonstrations (host)
     machine = make_machine(cfg, RBF)                    # the compiled IRL step
-    states = stack([machine.irl.init(key, params, hp) for ...])
+    states = stack([machine.init(key, params, hp) for ...])
     final, metrics = run_epochs(machine.irl.step, states, data.expert, cfg.epochs)
     fresh = train_fresh(machine, cfg, final.reward_params, seeds, data.expert)
     returns = scoring.evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes,
@@ -26,6 +26,7 @@ import functools
 import hashlib
 import json
 import os
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -121,10 +122,56 @@ def _start_std(spec) -> np.ndarray:
 
 # ------------------------------------------------------------------------- machine
 class Machine(NamedTuple):
-    """The IRL step of one (environment, family, shapes) and its static config."""
+    """A method's epoch step (``irl``: an ``IRL``, or another method's value with
+    ``init`` and ``step``), its static config, and its ``init`` compiled.
 
-    irl: IRL
+    ``init(key, ...)`` is the step's ``init``, jitted (``jitted_init``, or
+    ``irl_init`` for an ``IRL``): one compiled program where the eager function would
+    compile one per operation of the network's and the optimiser's initialisation,
+    with the same numbers, bit for bit (BC keeps its eager ``init``: jitted, its
+    observation statistics of the demonstrations differ in their last bits).
+    """
+
+    irl: Any
     static: config.StaticConfig
+    init: Callable
+
+
+def jitted_init(step) -> Callable:
+    """``step.init`` jitted."""
+    return _jitted(step.init)
+
+
+def irl_init(irl: IRL) -> Callable:
+    """``irl.init`` with its policy initialised by a program of its own, shared by every
+    family on the same environment and PPO settings (the policy does not depend on
+    the reward): the RBF run and its polynomial baseline compile it once."""
+    policy_init = _policy_init(irl.cfg.env_name, irl.cfg.ppo)
+    init = _jitted(irl.init)
+
+    def init_with_policy(key, reward_params, hp):
+        return init(key, reward_params, hp, policy_init(_first_key(key)))
+
+    return init_with_policy
+
+
+_POLICY_LOCK = threading.Lock()
+
+
+@functools.lru_cache(maxsize=16)
+def _policy_init(env, ppo_cfg) -> Callable:
+    init = jax.jit(ppo.make_learner(env, ppo_cfg).init)
+
+    def locked(key):  # one compilation when two threads start runs at once
+        with _POLICY_LOCK:
+            return init(key)
+
+    return locked
+
+
+@jax.jit
+def _first_key(key):
+    return jax.random.split(key)[0]
 
 
 def static_config(env, ppo_updates: int, rollout_envs: int, rollout_steps: int,
@@ -155,10 +202,17 @@ def make_machine(cfg, family: RewardFamily, ppo_overrides: tuple = ()
     return _machine(family, ppo_overrides, *shapes(cfg))
 
 
+@functools.lru_cache(maxsize=None)
+def _jitted(fn: Callable) -> Callable:
+    """``jax.jit(fn)``, one wrapper a function (so one compiled program a shape)."""
+    return jax.jit(fn)
+
+
 @functools.lru_cache(maxsize=8)
 def _machine(family, ppo_overrides, *shapes) -> Machine:
     static = static_config(*shapes, **dict(ppo_overrides))
-    return Machine(make_irl(static, family), static)
+    irl = make_irl(static, family)
+    return Machine(irl, static, irl_init(irl))
 
 
 def run_hparams(cfg, learn_widths: bool) -> config.Hparams:
@@ -277,7 +331,7 @@ def run_epochs(
     chunk = -(-min(chunk_size or n, n) // n_dev) * n_dev  # a multiple of the devices
     n_pad = -(-n // chunk) * chunk
     shard, replicated = _sharding()
-    expert = jax.tree.map(jnp.asarray, expert_obs)  # an array, or a pytree of them
+    expert = jax.device_put(expert_obs)  # an array, or a pytree of them
     if replicated is not None:
         expert = distributed.put(expert, replicated)
     chunks = [states] if n_pad == n == chunk else list(split(states, chunk, n_pad))
@@ -302,7 +356,7 @@ def run_epochs(
     return current(), metrics
 
 
-# ------------------------------------------------------- fresh policies, controls
+# -------------------------------------------------------------- fresh policies
 def train_fresh(
     machine: Machine,
     cfg,
@@ -324,23 +378,9 @@ def train_fresh(
     """
     hp = frozen(run_hparams(cfg, False))
     keys = keys or [run_keys(s).fresh for s in seeds]
-    states = stack([machine.irl.init(k, index(rewards, i), hp) for i, k in enumerate(keys)])
+    rewards = jax.device_get(rewards)  # rows sliced on the host (no program a leaf)
+    states = stack([machine.init(k, index(rewards, i), hp) for i, k in enumerate(keys)])
     final, _ = run_epochs(
         machine.irl.step, states, expert_obs, cfg.epochs, chunk_size, callbacks
     )
     return jax.block_until_ready(final)
-
-
-def control_rewards(learned, key):
-    """``(constant, random)`` control rewards shaped like a linear family's ``learned``
-    reward (fields ``weights``, ``bias``, optionally ``mask``): weights 0 and bias 1;
-    random normal weights scaled to the learned weights' norm, with the learned bias
-    (0 unless absorbing states trained it: then the control has the learned value of
-    ending an episode, and only the shape of the reward is random)."""
-    const = learned._replace(
-        weights=jnp.zeros_like(learned.weights), bias=jnp.ones_like(learned.bias)
-    )
-    scale = float(jnp.linalg.norm(learned.weights)) or 1.0
-    w = jax.random.normal(key, learned.weights.shape) * getattr(learned, "mask", 1.0)
-    rand = learned._replace(weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
-    return const, rand

@@ -13,13 +13,12 @@ import dataclasses
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import jax
 from tqdm.auto import tqdm
 
-from jaxirl import checkpoint, distributed, outputs, pipeline, scoring
+from jaxirl import checkpoint, distributed, outputs, overlap, pipeline, scoring
 from jaxirl.errors import UserError
 from jaxirl.evaluation import summarise_returns
 from jaxirl.methods import (
@@ -78,7 +77,8 @@ def _train_irl(cfg, machine, state, expert, progress, log):
     def record(epoch, metrics, get_states):  # metrics row and checkpoint, every epoch
         history.append(outputs.metrics_row(start + epoch, index(metrics, 0)))
         outputs.write_metrics(cfg.out, history)
-        checkpoint.save(ckpt, index(get_states(), 0))
+        # row 0 sliced on the host: eager slicing compiles a program per leaf shape
+        checkpoint.save(ckpt, index(checkpoint.to_host(get_states()), 0))
 
     bar, update = _progress(cfg.epochs, start, "IRL", progress)
     final, _ = pipeline.run_epochs(
@@ -87,24 +87,6 @@ def _train_irl(cfg, machine, state, expert, progress, log):
     )
     bar.close()
     return final, history
-
-
-def _now(fn: Callable[[], Any]) -> Future:
-    """``fn()`` run at once, as a finished ``Future``."""
-    f: Future = Future()
-    f.set_result(fn())
-    return f
-
-
-def _host_worker() -> ThreadPoolExecutor | None:
-    """One worker thread for the gymnasium episodes, which then run while the device
-    trains the next policy (XLA releases the GIL); None with several processes, whose
-    collectives must keep one order."""
-    return ThreadPoolExecutor(1, "jaxirl-eval") if jax.process_count() == 1 else None
-
-
-def _resolved(returns: dict[str, Any]) -> dict[str, Any]:
-    return {k: v.result() if isinstance(v, Future) else v for k, v in returns.items()}
 
 
 def _expert_returns(data) -> dict:
@@ -144,10 +126,11 @@ def _normalised(returns: dict) -> dict[str, float | None]:
             if k not in ("expert", "random_policy")}
 
 
-def _scores(cfg, method: Method, s: Setup, final, data, timings) -> tuple:
+def _scores(cfg, method: Method, s: Setup, final, data, timings,
+            side: overlap.Side | None) -> tuple:
     """``(returns, learned reward or None, agreement, baseline)`` of a finished run."""
-    worker = _host_worker()
-    submit = worker.submit if worker is not None else _now
+    worker = overlap.host_worker()
+    submit = worker.submit if worker is not None else overlap.now
     learned, baseline = None, None
     agreement = dict.fromkeys(("corr_expert", "corr_grid", "epic"))
     try:  # the evaluations' episodes overlap the training that follows them
@@ -166,12 +149,12 @@ def _scores(cfg, method: Method, s: Setup, final, data, timings) -> tuple:
         returns["random_policy"] = submit(lambda: summarise_returns(
             scoring.random_policy_returns(cfg, cfg.eval_episodes)))
         timings["eval_s"] = time.perf_counter() - t1
-        if method.baseline and cfg.baseline:
+        if side is not None:
             t1 = time.perf_counter()
-            baseline = poly_baseline(cfg, data)
-            timings["baseline_s"] = time.perf_counter() - t1
+            baseline, timings["baseline_s"] = side.result()
+            timings["baseline_wait_s"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        returns = _resolved(returns)
+        returns = overlap.resolved(returns)
         timings["eval_wait_s"] = time.perf_counter() - t1
     finally:
         if worker is not None:
@@ -198,13 +181,19 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     method.check(cfg, data)
     timings["demos_s"] = time.perf_counter() - t0
     _prepare_dir(cfg, resume)
-    s = method.setup(cfg, data)
-    timings.update(s.timings)
-    t1 = time.perf_counter()
-    final, history = _train_irl(cfg, s.machine, s.state, s.expert, progress, log)
-    timings["irl_s"] = time.perf_counter() - t1
-    returns, learned, agreement, baseline = _scores(cfg, method, s, final, data,
-                                                    timings)
+    side = (overlap.Side(poly_baseline, cfg, data) if method.baseline and cfg.baseline
+            else None)  # it needs nothing of the setup: it starts first
+    try:
+        s = method.setup(cfg, data)
+        timings.update(s.timings)
+        t1 = time.perf_counter()
+        final, history = _train_irl(cfg, s.machine, s.state, s.expert, progress, log)
+        timings["irl_s"] = time.perf_counter() - t1
+        returns, learned, agreement, baseline = _scores(cfg, method, s, final, data,
+                                                        timings, side)
+    finally:  # an interrupted run stops the baseline at its next epoch
+        if side is not None:
+            side.close()
     timings["total_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     method.figures(cfg, history, s, learned, data, baseline)

@@ -1,4 +1,5 @@
-"""The scores of a run: policies' true returns, normalised, and rewards' agreement.
+"""The scores of a run: policies' true returns, normalised, rewards' agreement, and
+the controls' rewards.
 
 Host side: every policy is played greedily in the environment's original (gymnasium
 where there is one), its episodes seeded by its role (``jaxirl.seeds.eval_seed``), so
@@ -12,6 +13,7 @@ import functools
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from envs.episodes import evaluate_policy
@@ -85,3 +87,20 @@ def agreements(cfg, rewards, data: RunData) -> list[dict]:
                          data.transitions, seed=cfg.seed)
         for i in rows
     ], n)
+
+
+def control_rewards(learned, key):
+    """``(constant, random)`` control rewards shaped like a linear family's ``learned``
+    reward (fields ``weights``, ``bias``, optionally ``mask``): weights 0 and bias 1;
+    random normal weights scaled to the learned weights' norm, with the learned bias
+    (0 unless absorbing states trained it: then the control has the learned value of
+    ending an episode, and only the shape of the reward is random). Eager: under one
+    ``jax.jit`` XLA fuses the norms with their neighbours and the random weights
+    differ in their last bits."""
+    const = learned._replace(
+        weights=jnp.zeros_like(learned.weights), bias=jnp.ones_like(learned.bias)
+    )
+    scale = float(jnp.linalg.norm(learned.weights)) or 1.0
+    w = jax.random.normal(key, learned.weights.shape) * getattr(learned, "mask", 1.0)
+    rand = learned._replace(weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
+    return const, rand

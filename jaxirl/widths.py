@@ -69,7 +69,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxirl.checks import check_k, check_states, is_int, n_distinct_rows
@@ -147,6 +146,12 @@ class RBFInit(NamedTuple):
     widths: np.ndarray
     median_width: float
     n_members: np.ndarray
+
+
+def _device(a) -> jax.Array:
+    """A host array on the device at JAX's default precision (``jnp.asarray``'s
+    result, by a transfer: ``jnp.asarray`` compiles a program per shape)."""
+    return jax.device_put(np.asarray(a))
 
 
 def _check_method(width_method: str) -> str:
@@ -229,17 +234,17 @@ def _padded_params(
     k = centres.shape[0]
     extra = int(k_max) - k
 
-    def padded(a: np.ndarray) -> jax.Array:
-        return jnp.asarray(np.pad(a, [(0, extra)] + [(0, 0)] * (a.ndim - 1)))
+    def padded(a: np.ndarray) -> jax.Array:  # device_put: a transfer, not a program
+        return _device(np.pad(a, [(0, extra)] + [(0, 0)] * (a.ndim - 1)))
 
     return RBFParams(
         centres=padded(centres),
         log_widths=padded(log_w),
         log_chol=padded(log_chol),
         weights=padded(np.zeros(k)),
-        bias=jnp.asarray(np.float64(0.0)),
+        bias=_device(np.float64(0.0)),
         mask=padded(np.ones(k)),
-        standardiser=Standardiser(mean=jnp.asarray(mean), std=jnp.asarray(std)),
+        standardiser=Standardiser(mean=_device(mean), std=_device(std)),
     )
 
 
@@ -379,12 +384,12 @@ def init_poly(
     x = check_states(states)
     if standardiser is None:
         standardiser = fit_standardiser(x)
-    mean = jnp.asarray(standardiser.mean)
-    std = jnp.asarray(standardiser.std)
+    mean = _device(standardiser.mean)
+    std = _device(standardiser.std)
     if mean.shape != (x.shape[1],):
         raise UserError(f"standardiser has d={mean.shape}; states have d={x.shape[1]}")
     return PolyParams(
-        weights=jnp.zeros((poly_dim(x.shape[1]),), dtype=mean.dtype),
-        bias=jnp.zeros((), dtype=mean.dtype),
+        weights=_device(np.zeros((poly_dim(x.shape[1]),), dtype=mean.dtype)),
+        bias=_device(np.zeros((), dtype=mean.dtype)),
         standardiser=Standardiser(mean=mean, std=std),
     )

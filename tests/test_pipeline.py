@@ -99,3 +99,27 @@ def test_cached_demonstrations_are_keyed_by_what_made_them(tmp_path):
     assert path(SPEC) != path(other)
     assert path(SPEC) != path(SPEC, demonstrator="scripted")
     assert path(SPEC).startswith(str(tmp_path / "experts" / "Pendulum-v1-seed0-200x200-"))
+
+
+def test_machine_init_is_one_program_with_the_eager_numbers():
+    # Machine.init: the policy's init compiled once for every family on the same
+    # environment and PPO settings, the rest in one program a family; every leaf bit
+    # for bit the eager init's (jit == eager).
+    from jaxirl import pipeline
+    from jaxirl.families import POLY
+
+    static = _tiny_machine("CartPole-v1").cfg
+    x = np.random.default_rng(0).normal(size=(50, 4)).astype(np.float32)
+    hp = config.make_hparams(lr=1.0, learn_widths=True)
+    key = jax.random.key(3)
+    for family, params in ((RBF, widths.init_rbf(x, 2, "learned", seed=0)),
+                           (POLY, widths.init_poly(x))):
+        step = irl.make_irl(static, family)
+        fast = pipeline.irl_init(step)(key, params, hp)
+        eager = step.init(key, params, hp)
+        for a, b in zip(jax.tree.leaves(fast), jax.tree.leaves(eager), strict=True):
+            if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):
+                a, b = jax.random.key_data(a), jax.random.key_data(b)
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert (pipeline._policy_init(static.env_name, static.ppo)
+            is pipeline._policy_init(static.env_name, static.ppo))

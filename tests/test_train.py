@@ -71,17 +71,20 @@ def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, caps
 def test_evaluations_on_the_worker_thread_give_the_inline_numbers(demo_file, tmp_path,
                                                                    monkeypatch):
     # A run plays each policy's gymnasium episodes on a worker thread while the next
-    # policy trains; the returns are those of playing them in turn on the main thread.
-    from jaxirl import runs
+    # policy trains, and its polynomial baseline on a thread of its own; the returns
+    # and the baseline are those of doing it all in turn on the main thread.
+    from jaxirl import overlap
 
-    args = [a for a in SMALL if a != "--no-controls"]
+    args = [a for a in SMALL if a not in ("--no-controls", "--no-baseline")]
     assert train.main(["--demos", demo_file, "--out", str(tmp_path / "a"), *args]) == 0
-    monkeypatch.setattr(runs, "_host_worker", lambda: None)
+    monkeypatch.setattr(overlap, "inline", lambda: True)
     assert train.main(["--demos", demo_file, "--out", str(tmp_path / "b"), *args]) == 0
     ta, tb = (json.load(open(tmp_path / d / "table_row.json")) for d in "ab")
     assert ta["returns"] == tb["returns"]
+    assert ta["poly_baseline"] == tb["poly_baseline"]
     assert list(ta["returns"]) == ["expert", "irl_policy", "learned_reward_policy",
-                                   "constant_control", "random_control", "random_policy"]
+                                   "constant_control", "random_control", "random_policy",
+                                   "poly_baseline"]
 
 
 def test_existing_run_dir_is_not_overwritten(demo_file, tmp_path, capsys):

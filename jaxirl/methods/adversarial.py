@@ -25,7 +25,7 @@ from jaxirl.families import mlp as mlp_family
 from jaxirl.irl import make_irl
 from jaxirl.methods.base import LearnedReward, Method, Setup
 from jaxirl.methods.shared import initial_states
-from jaxirl.pipeline import Machine, shapes, static_config
+from jaxirl.pipeline import Machine, irl_init, jitted_init, shapes, static_config
 
 
 def adversarial_ppo(cfg) -> dict:
@@ -81,7 +81,7 @@ def _adversarial(disc, reward, absorbing, overrides, *shapes) -> Machine:
     adv = adversarial.make_adversarial(
         static, adversarial.AdversarialConfig(disc, gail_reward=reward,
                                               absorbing=absorbing))
-    return Machine(adv, static)
+    return Machine(adv, static, jitted_init(adv))
 
 
 def mlp_machine(cfg) -> Machine:
@@ -93,7 +93,8 @@ def mlp_machine(cfg) -> Machine:
 @functools.lru_cache(maxsize=8)
 def _mlp(overrides, *shapes) -> Machine:
     static = static_config(*shapes, **dict(overrides))
-    return Machine(make_irl(static, MLP_REWARD), static)
+    irl = make_irl(static, MLP_REWARD)
+    return Machine(irl, static, irl_init(irl))
 
 
 def _setup(disc: Discriminator):
@@ -103,7 +104,7 @@ def _setup(disc: Discriminator):
 
         def init(key):
             params = m.irl.init_params(jax.random.fold_in(key, 1), expert)
-            return m.irl.init(key, params, hp)
+            return m.init(key, params, hp)
 
         return Setup(m, initial_states(init, cfg, seeds), expert)
 

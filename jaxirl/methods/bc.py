@@ -25,13 +25,14 @@ def bc_machine(cfg) -> Machine:
 @functools.lru_cache(maxsize=8)
 def _bc(steps_per_epoch, *shapes) -> Machine:
     static = static_config(*shapes)
-    return Machine(bc.make_bc(static, bc.BCConfig(steps_per_epoch=steps_per_epoch)),
-                   static)
+    step = bc.make_bc(static, bc.BCConfig(steps_per_epoch=steps_per_epoch))
+    # eager: jitted, the expert's observation statistics differ in their last bits
+    return Machine(step, static, step.init)
 
 
 def setup(cfg, data, seeds=None) -> Setup:
     m, expert = bc_machine(cfg), adversarial.expert_data(data)
-    return Setup(m, initial_states(lambda key: m.irl.init(key, expert,
+    return Setup(m, initial_states(lambda key: m.init(key, expert,
                                                           bc.make_bc_hparams()),
                                    cfg, seeds), expert)
 

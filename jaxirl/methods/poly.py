@@ -26,13 +26,13 @@ from jaxirl.widths import init_poly
 def setup(cfg, data, seeds=None) -> Setup:
     m = pipeline.make_machine(cfg, POLY)
     poly, hp = init_poly(data.fit_obs), pipeline.run_hparams(cfg, False)
-    return Setup(m, initial_states(lambda key: m.irl.init(key, poly, hp), cfg, seeds),
+    return Setup(m, initial_states(lambda key: m.init(key, poly, hp), cfg, seeds),
                  data.expert)
 
 
 def learned_reward(cfg, s: Setup, final) -> LearnedReward:
     return LearnedReward(s.machine, distributed.fetch(final.reward_params),
-                         pipeline.control_rewards)
+                         scoring.control_rewards)
 
 
 def figures(cfg, history, s: Setup, learned, data, baseline) -> None:
@@ -52,25 +52,28 @@ class BaselineResult(NamedTuple):
     agreement: list[dict]  # per seed
 
 
-def run_baseline(cfg, data, seeds: Sequence[int]) -> BaselineResult:
-    """The same loop with polynomial features, then a fresh policy on each reward."""
+def run_baseline(cfg, data, seeds: Sequence[int],
+                 callbacks: Sequence[pipeline.EpochCallback] = ()) -> BaselineResult:
+    """The same loop with polynomial features, then a fresh policy on each reward
+    (``callbacks`` after every epoch of both)."""
     machine = pipeline.make_machine(cfg, POLY)
     poly = init_poly(data.fit_obs)
     hp = pipeline.run_hparams(cfg, False)
-    states = stack([machine.irl.init(run_keys(s).irl, poly, hp) for s in seeds])
+    states = stack([machine.init(run_keys(s).irl, poly, hp) for s in seeds])
     final, metrics = pipeline.run_epochs(machine.irl.step, states, data.expert,
-                                         cfg.epochs)
+                                         cfg.epochs, callbacks=callbacks)
     rewards = distributed.fetch(final.reward_params)
-    fresh = pipeline.train_fresh(machine, cfg, rewards, seeds, data.expert)
+    fresh = pipeline.train_fresh(machine, cfg, rewards, seeds, data.expert,
+                                 callbacks=callbacks)
     returns = scoring.evaluate_policies(machine, fresh.ppo_state, cfg.eval_episodes,
                                         "fresh")
     return BaselineResult(metrics, rewards, returns,
                           scoring.agreements(cfg, rewards, data))
 
 
-def baseline(cfg, data) -> dict:
+def baseline(cfg, data, callbacks: Sequence[pipeline.EpochCallback] = ()) -> dict:
     """One run's baseline (``cfg.seed``): its gaps, fresh policy's return, agreement."""
-    res = run_baseline(cfg, data, [cfg.seed])
+    res = run_baseline(cfg, data, [cfg.seed], callbacks)
     gaps = res.metrics["gap"][:, 0].tolist()
     return {
         "final_gap": gaps[-1],

@@ -75,7 +75,7 @@ def setup(cfg, data, seeds=None) -> Setup:
         standardiser=pipeline.reward_standardiser(cfg, data.fit_obs))
     machine = pipeline.make_machine(cfg, RBF)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
-    state = machine.irl.init(run_keys(cfg.seed).irl, init.params, hp)
+    state = machine.init(run_keys(cfg.seed).irl, init.params, hp)
     row = {"width_method": cfg.width_method, "k": k, "k_source": k_source,
            "silhouette": silhouette}
     return Setup(machine, state, data.expert, row, timings, init.widths)
@@ -83,7 +83,7 @@ def setup(cfg, data, seeds=None) -> Setup:
 
 def learned_reward(cfg, s: Setup, final) -> LearnedReward:
     return LearnedReward(s.machine, distributed.fetch(final.reward_params),
-                         pipeline.control_rewards)
+                         scoring.control_rewards)
 
 
 def figures(cfg, history, s: Setup, learned, data, baseline) -> None:
@@ -103,7 +103,7 @@ def _init_states(scfg, machine, fit_obs):
     rc, k_max = scfg.run, max(scfg.ks)
     std = pipeline.reward_standardiser(rc, fit_obs)
     return stack([
-        machine.irl.init(
+        machine.init(
             run_keys(seed).irl,
             widths.init_rbf(fit_obs, k, method, seed, k_max=k_max,
                             coverage=rc.coverage, standardiser=std),
