@@ -77,8 +77,9 @@ def _no_figures(cfg, history, setup, learned, data, baseline) -> None:
     return None
 
 
-def _check_counts(cfg, data=None, sweep=None) -> None:
-    for name in ("epochs", "ppo_updates", "eval_episodes", "rollout_envs"):
+def check_counts(cfg, data=None, sweep=None, extra: tuple[str, ...] = ()) -> None:
+    """``UserError`` for a count of ``cfg`` (and ``extra``) below 1."""
+    for name in ("epochs", "ppo_updates", "eval_episodes", "rollout_envs", *extra):
         if int(getattr(cfg, name)) < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1")
 
@@ -122,7 +123,7 @@ class Method:
     setup: Callable[..., Setup]
     learned_reward: Callable[..., LearnedReward] | None = None
     figures: Callable[..., None] = _no_figures
-    check: Callable[..., None] = _check_counts
+    check: Callable[..., None] = check_counts
     features: str | None = None
     epoch_scale: int = 1
     feature_matching: bool = False

@@ -20,7 +20,7 @@ from jaxirl import bandit, checks, checkpoint, distributed, outputs, pipeline, s
 from jaxirl import widths
 from jaxirl.errors import UserError
 from jaxirl.families import RBF
-from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart
+from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
 from jaxirl.methods.shared import method_row, sweep_config
 from jaxirl.pipeline import stack
 from jaxirl.seeds import run_keys
@@ -38,10 +38,7 @@ def check(cfg, data=None, sweep=None) -> None:
     if not 0.0 <= cfg.scale_floor < float("inf"):
         raise UserError(
             f"--scale-floor must be a finite number >= 0, got {cfg.scale_floor}")
-    for name in ("epochs", "ppo_updates", "eval_episodes", "bandit_trials",
-                 "rollout_envs"):
-        if int(getattr(cfg, name)) < 1:
-            raise UserError(f"--{name.replace('_', '-')} must be >= 1")
+    check_counts(cfg, extra=("bandit_trials",))
     if data is None:
         return
     n = checks.n_distinct_rows(data.fit_obs)
