@@ -78,7 +78,8 @@ def configurations(n: int) -> list[tuple[str, int, int]]:
 def initial_states(machine, rc, expert, confs, pad: bool):
     out = []
     for method, k, seed in confs:
-        params = widths.init_rbf(expert, k, method, seed, k_max=max(K_VALUES) if pad else None)
+        params = widths.init_rbf(expert, k, method, seed, covariance=True,
+                                 k_max=max(K_VALUES) if pad else None)
         hp = pipeline.run_hparams(rc, method == "learned")
         out.append(machine.init(run_keys(seed).irl, params, hp))
     return out

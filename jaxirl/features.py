@@ -14,7 +14,9 @@ RBF parametrisation (one compiled function serves all five width methods)::
 ``log_chol = 0`` gives ``L = I``, the isotropic kernel
 ``exp(-||z - c||^2 / (2 sigma^2))`` with ``sigma = exp(log_width)``; the
 covariance-aware kernel puts ``chol(Cov_i)`` (diagonal logged) into
-``log_chol`` and ``log_widths = 0``.
+``log_chol`` and ``log_widths = 0``. A ``log_chol`` of shape ``[K_max, 0, 0]`` is
+the isotropic kernel with no shape at all: the same values, at O(d) a state and
+centre instead of the triangular solve's O(d^2).
 
 Numerical safety (values AND gradients finite for every finite input):
 
@@ -161,7 +163,7 @@ def rbf_features(
         centres: ``[K_max, d]`` centres (standardised units).
         log_widths: ``[K_max]`` log of the isotropic scale ``sigma_i``.
         log_chol: ``[K_max, d, d]`` unconstrained Cholesky parametrisation (see
-            module docstring); zeros for isotropic kernels.
+            module docstring), or ``[K_max, 0, 0]`` for isotropic kernels.
         mask: ``[K_max]`` 1 for live centres, 0 for padding (float or bool).
 
     Returns:
@@ -171,18 +173,19 @@ def rbf_features(
     k_max, d = centres.shape
     chex.assert_shape(z, (d,))
     chex.assert_shape(log_widths, (k_max,))
-    chex.assert_shape(log_chol, (k_max, d, d))
+    shaped = log_chol.shape[-1] > 0
+    chex.assert_shape(log_chol, (k_max, d, d) if shaped else (k_max, 0, 0))
     chex.assert_shape(mask, (k_max,))
     live = mask > 0
     # Finite dummies in masked slots, so the (discarded) maths stays finite.
     c = jnp.where(live[:, None], centres, 0.0)
     lw = jnp.where(live, log_widths, 0.0)
-    lc = jnp.where(live[:, None, None], log_chol, 0.0)
     lw = jnp.clip(lw, LOG_SCALE_MIN, LOG_SCALE_MAX)
-    chol = chol_factor(lc)  # [K_max, d, d]
     diff = jnp.clip(z[None, :] - c, -DIFF_MAX, DIFF_MAX)  # [K_max, d]
-    y = jax.vmap(forward_substitution)(chol, diff)
-    y = y * jnp.exp(-lw)[:, None]
+    if shaped:
+        lc = jnp.where(live[:, None, None], log_chol, 0.0)
+        diff = jax.vmap(forward_substitution)(chol_factor(lc), diff)  # L^-1 (z - c)
+    y = diff * jnp.exp(-lw)[:, None]
     q = jnp.minimum(jnp.sum(y * y, axis=-1), Q_MAX)  # [K_max]
     phi = jnp.exp(-0.5 * q)
     return jnp.where(live, phi, 0.0)

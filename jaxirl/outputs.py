@@ -50,7 +50,9 @@ def metrics_row(epoch: int, metrics: dict) -> dict:
 def row_reward_params(row: dict, template):
     """The reward parameters of a metrics row, restored into ``template``'s pytree."""
     restored = serialization.from_state_dict(template, row["reward_params"])
-    return jax.tree.map(lambda t, x: np.asarray(x, t.dtype), template, restored)
+    # reshaped: JSON drops the trailing axes of an empty array (``log_chol [K, 0, 0]``)
+    return jax.tree.map(lambda t, x: np.asarray(x, t.dtype).reshape(np.shape(t)),
+                        template, restored)
 
 
 def read_metrics(run_dir: str) -> list[dict]:

@@ -272,6 +272,7 @@ def init_rbf_info(
     n_init: int = 10,
     cov_eps: float = 1e-4,
     coverage: float = COVERAGE,
+    covariance: bool | None = None,
 ) -> RBFInit:
     """Initialise an RBF reward and return it with its KMeans metadata.
 
@@ -288,6 +289,10 @@ def init_rbf_info(
         cov_eps: ridge added to cluster covariances (standardised units).
         coverage: every width is at least ``coverage`` times the distance from its
             centre to the nearest other one (module docstring); 0 disables.
+        covariance: give the reward a full kernel shape, ``log_chol [K_max, D, D]``
+            (O(D^2) memory and time a state), or none, ``log_chol [K_max, 0, 0]``:
+            isotropic kernels at O(D). None: only for the ``covariance`` method. A
+            sweep that stacks several methods with ``covariance`` passes True.
 
     Returns:
         :class:`RBFInit`; ``params`` holds jnp arrays of the default float dtype,
@@ -309,7 +314,12 @@ def init_rbf_info(
     floors = coverage_floors(centres, coverage)
     sigma_cluster = np.maximum(sigma_cluster, floors)
 
-    log_chol = np.zeros((k, x.shape[1], x.shape[1]))
+    if covariance is None:
+        covariance = width_method == "covariance"
+    elif width_method == "covariance" and not covariance:
+        raise ValueError("the covariance width method needs covariance=True")
+    shape_d = x.shape[1] if covariance else 0
+    log_chol = np.zeros((k, shape_d, shape_d))
     dim_used, dim_source = intrinsic_dim, None
     if width_method == "fixed":
         sigma = np.full(k, max(h, float(np.median(floors))))
@@ -324,13 +334,14 @@ def init_rbf_info(
     diag = np.clip(
         np.diagonal(log_chol, axis1=1, axis2=2), LOG_SCALE_MIN, LOG_SCALE_MAX
     )
+    shape_scale = diag.mean(axis=1) if shape_d else 0.0
     return RBFInit(
         params=_padded_params(centres, log_w, log_chol, mean, std, k_max),
         labels=labels,
         intrinsic_dim=None if dim_used is None else int(dim_used),
         intrinsic_dim_source=dim_source,
         method=width_method,
-        widths=np.exp(log_w + diag.mean(axis=1)),
+        widths=np.exp(log_w + shape_scale),
         median_width=h,
         n_members=counts,
     )
@@ -348,6 +359,7 @@ def init_rbf(
     n_init: int = 10,
     cov_eps: float = 1e-4,
     coverage: float = COVERAGE,
+    covariance: bool | None = None,
 ) -> RBFParams:
     """Initial RBF reward parameters; see :func:`init_rbf_info` for arguments.
 
@@ -366,6 +378,7 @@ def init_rbf(
         n_init=n_init,
         cov_eps=cov_eps,
         coverage=coverage,
+        covariance=covariance,
     ).params
 
 

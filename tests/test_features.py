@@ -234,3 +234,47 @@ def test_standardiser() -> None:
     assert np.all(np.isfinite(z))
     with pytest.raises(ValueError):
         fit_standardiser(np.zeros((0, 2)))
+
+
+def test_unshaped_kernels_are_the_zero_shape_exactly() -> None:
+    """``log_chol [K, 0, 0]`` (isotropic, O(d)) gives the same features as a zero
+    ``log_chol [K, d, d]``, bit for bit, masked slots included, and the same gradients
+    up to float32 rounding (the triangular solve's backward pass rounds in another
+    order)."""
+    rng = np.random.default_rng(3)
+    d = 7
+    centres, log_widths, _, mask = _params(rng, d=d)
+    mask[-1] = 0.0
+    zs = rng.normal(size=(16, d)).astype(np.float32)
+
+    def total(lc, c, lw, z):
+        return jnp.sum(rbf_features_batch(z, c, lw, lc, mask) ** 2)
+
+    shaped = jnp.zeros((K, d, d), jnp.float32)
+    flat = jnp.zeros((K, 0, 0), jnp.float32)
+    for lc in (shaped, flat):
+        np.testing.assert_array_equal(
+            jax.jit(rbf_features_batch)(zs, centres, log_widths, lc, mask),
+            jax.jit(rbf_features_batch)(zs, centres, log_widths, shaped, mask))
+    g_shaped = jax.jit(jax.grad(total, argnums=(1, 2, 3)))(shaped, centres, log_widths, zs)
+    g_flat = jax.jit(jax.grad(total, argnums=(1, 2, 3)))(flat, centres, log_widths, zs)
+    for a, b in zip(g_flat, g_shaped):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-12)
+    with pytest.raises(AssertionError):
+        rbf_features(zs[0], centres, log_widths, jnp.zeros((K, 1, 1)), mask)
+
+
+def test_unshaped_kernels_cost_linear_in_the_dimension() -> None:
+    """The isotropic step's program grows linearly in d (the shaped one quadratically):
+    operations of the jitted gradient of a batch's features, counted in its jaxpr."""
+    def ops(d, shape_d):
+        c = jnp.zeros((3, d))
+        lc = jnp.zeros((3, shape_d, shape_d))
+
+        def total(c, z):
+            return rbf_features_batch(z, c, jnp.zeros(3), lc, jnp.ones(3)).sum()
+
+        return len(jax.make_jaxpr(jax.grad(total))(c, jnp.zeros((5, d))).eqns)
+
+    assert ops(64, 0) == ops(4, 0)  # no per-coordinate unrolling at all
+    assert ops(16, 16) > 4 * ops(4, 4)

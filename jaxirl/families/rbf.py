@@ -28,7 +28,8 @@ class RBFParams(NamedTuple):
         log_widths: ``[K_max]`` log isotropic scales (clamped to ``[-7, 7]`` in
             use).
         log_chol: ``[K_max, d, d]`` Cholesky parametrisation of the kernel shape
-            (see :mod:`jaxirl.features`); zeros for isotropic kernels.
+            (see :mod:`jaxirl.features`), or ``[K_max, 0, 0]``: isotropic kernels,
+            O(d) a state (``jaxirl.widths.init_rbf``'s ``covariance``).
         weights: ``[K_max]`` reward weights (unconstrained sign).
         bias: ``[]`` constant offset (trained only with ``Hparams.absorbing``).
         mask: ``[K_max]`` 1 for live centres, 0 for padding.
@@ -113,10 +114,11 @@ def rbf_widths(params: RBFParams) -> jax.Array:
         ``[K_max]`` widths; 0 for masked slots.
     """
     lw = jnp.clip(params.log_widths, LOG_SCALE_MIN, LOG_SCALE_MAX)
-    diag = jnp.clip(
-        jnp.diagonal(params.log_chol, axis1=-2, axis2=-1), LOG_SCALE_MIN, LOG_SCALE_MAX
-    )
-    widths = jnp.exp(lw + diag.mean(axis=-1))
+    if jnp.shape(params.log_chol)[-1]:
+        diag = jnp.clip(jnp.diagonal(params.log_chol, axis1=-2, axis2=-1),
+                        LOG_SCALE_MIN, LOG_SCALE_MAX)
+        lw = lw + diag.mean(axis=-1)
+    widths = jnp.exp(lw)
     return jnp.where(params.mask > 0, widths, 0.0)
 
 
@@ -158,15 +160,17 @@ def _project(params: RBFParams, init: RBFParams, hp) -> RBFParams:
 
 def _meta(params: RBFParams) -> dict:
     k_max, d = jnp.shape(params.centres)
-    return {"state_dim": int(d), "k_max": int(k_max)}
+    return {"state_dim": int(d), "k_max": int(k_max),
+            "covariance": int(jnp.shape(params.log_chol)[-1] > 0)}
 
 
 def _template(meta: dict) -> RBFParams:
     k, d, f32 = int(meta["k_max"]), int(meta["state_dim"]), jnp.float32
+    shape_d = d if meta.get("covariance", 1) else 0  # saved before: always shaped
     return RBFParams(
         centres=jnp.zeros((k, d), f32),
         log_widths=jnp.zeros((k,), f32),
-        log_chol=jnp.zeros((k, d, d), f32),
+        log_chol=jnp.zeros((k, shape_d, shape_d), f32),
         weights=jnp.zeros((k,), f32),
         bias=jnp.zeros((), f32),
         mask=jnp.zeros((k,), f32),

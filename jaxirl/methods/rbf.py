@@ -99,11 +99,13 @@ def configurations(scfg) -> list[tuple[str, int, int]]:
 def _init_states(scfg, machine, fit_obs):
     rc, k_max = scfg.run, max(scfg.ks)
     std = pipeline.reward_standardiser(rc, fit_obs)
+    shaped = "covariance" in scfg.width_methods  # one shape for every stacked state
     return stack([
         machine.init(
             run_keys(seed).irl,
             widths.init_rbf(fit_obs, k, method, seed, k_max=k_max,
-                            coverage=rc.coverage, standardiser=std),
+                            coverage=rc.coverage, standardiser=std,
+                            covariance=shaped),
             pipeline.run_hparams(rc, method == "learned"),
         )
         for method, k, seed in configurations(scfg)
