@@ -29,16 +29,17 @@ def discrete_action(name: str, action: jax.Array, n: int) -> jax.Array:
     return action
 
 
-def continuous_action(name: str, action: jax.Array, what: str) -> jax.Array:
-    """``action`` as an array after checking it is a float of shape ``(1,)``.
+def continuous_action(name: str, action: jax.Array, what: str, size: int = 1
+                      ) -> jax.Array:
+    """``action`` as an array after checking it is a float of shape ``(size,)``.
 
     Raises:
       ValueError: for another shape; TypeError: for a non-float action.
     """
     action = jnp.asarray(action)
-    if action.shape != (1,):
+    if action.shape != (size,):
         raise ValueError(
-            f"{name} expects an action of shape (1,) ({what}), got shape "
+            f"{name} expects an action of shape ({size},) ({what}), got shape "
             f"{action.shape}; {_BATCH_HINT}"
         )
     if not jnp.issubdtype(action.dtype, jnp.floating):

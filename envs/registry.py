@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from brax.envs.base import Env
 
-from envs import acrobot, brax_suite, cartpole, mountain_car, pendulum
+from envs import acrobot, brax_suite, cartpole, mountain_car, pendulum, reach
 from envs._process import brax_envs
 from envs.spec import EnvSpec
 
@@ -61,12 +61,16 @@ def get_spec(env: str | EnvSpec | Env) -> EnvSpec:
         return env
     if isinstance(env, Env):
         return spec_of_env(env)
-    if brax_suite.is_brax_name(env) and env not in _SPECS:
-        return register(brax_suite.brax_spec(env))  # brax's own, made when first named
+    if isinstance(env, str) and env not in _SPECS:  # a family's, made when first named
+        if brax_suite.is_brax_name(env):
+            return register(brax_suite.brax_spec(env))  # brax's own
+        if reach.is_reach_name(env):
+            spec = reach.reach_spec(env)  # one spec a member, however it is spelled
+            return _SPECS.get(spec.name) or register(spec)
     try:
         return _SPECS[env]
     except (KeyError, TypeError):
         raise ValueError(
             f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}, "
-            "and brax's as brax/<name>[@backend]"
+            "brax's as brax/<name>[@backend], and reach/d<d>[-r<r>]"
         ) from None

@@ -19,7 +19,9 @@ from jaxirl.run_config import DEFAULT_ENV, RunConfig
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """The run settings of ``RunConfig`` that both commands take."""
     a = p.add_argument
-    a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}")
+    a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}; "
+      "brax's as brax/<name>[@backend]; reach/d<d>[-r<r>], a goal in d dimensions "
+      "(r of them relevant, see envs/reach.py)")
     a("--demos", help="demonstrations file (.npz, see jaxirl.demos); default: a cached "
       "expert's, made on first use")
     a("--demonstrator", default="ppo", choices=("ppo", "scripted"),

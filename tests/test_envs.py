@@ -311,7 +311,8 @@ def test_registered_with_brax():
 
 def test_unknown_env_lists_known():
     known = ", ".join(envs.env_names())
-    pattern = f"known environments: {re.escape(known)}, and brax's as brax/<name>"
+    pattern = (f"known environments: {re.escape(known)}, brax's as brax/<name>"
+               r".*, and reach/d<d>\[-r<r>\]")
     with pytest.raises(ValueError, match=pattern):
         envs.make("NoSuchEnv-v0")
 
