@@ -92,21 +92,27 @@ def make_training_env(env: str | EnvSpec, batch_size: int, **kwargs) -> Env:
     )
 
 
-def start_obs_std(env: str | EnvSpec, n: int = 1024, seed: int = 0) -> np.ndarray:
-    """``[d]`` float64 standard deviation of ``n`` start observations (``reset``).
-
-    The spread of where every learner begins: ``jaxirl``'s reward features are never
-    narrower than a fraction of it (``RunConfig.scale_floor``). 0 in a coordinate the
-    reset does not randomise.
-    """
+def start_obs(env: str | EnvSpec, n: int = 1024, seed: int = 0) -> np.ndarray:
+    """``[n, d]`` float64 start observations (``reset`` of ``n`` keys): where every
+    learner begins."""
     import jax
 
     base = get_spec(env).make()
     obs = jax.jit(jax.vmap(base.reset))(jax.random.split(jax.random.key(seed), n)).obs
-    return np.asarray(obs, np.float64).std(axis=0)
+    return np.asarray(obs, np.float64)
+
+
+def start_obs_std(env: str | EnvSpec, n: int = 1024, seed: int = 0) -> np.ndarray:
+    """``[d]`` float64 standard deviation of ``n`` start observations (``start_obs``).
+
+    ``jaxirl``'s reward features are never narrower than a fraction of it
+    (``RunConfig.scale_floor``). 0 in a coordinate the reset does not randomise.
+    """
+    return start_obs(env, n, seed).std(axis=0)
 
 
 __all__ = [
+    "start_obs",
     "cache_root",
     "compile_cache_dir",
     "disable_compile_cache",

@@ -13,6 +13,7 @@ import dataclasses
 
 import envs
 from jaxirl.errors import UserError
+from jaxirl.geometry import GEOMETRIES
 from jaxirl.run_config import DEFAULT_ENV, RunConfig
 
 
@@ -41,7 +42,14 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       help="the reward's standardised units are at least this fraction of the spread "
       "of the environment's start states, per coordinate (a very steady "
       "demonstrator otherwise gives a needle of a reward; 0: the expert's own std; "
-      "default: the environment's, 1 on the CartPoles, 0 elsewhere)")
+      "default: the environment's, 1 on the CartPoles, 0 elsewhere; --geometry "
+      "expert only)")
+    a("--geometry", default="expert", choices=tuple(GEOMETRIES),
+      help="the units the reward's kernels measure distance in: expert, the "
+      "expert's std (with --scale-floor); relevance, inferred from the "
+      "demonstrations and the start states: never narrower than where a learner "
+      "starts, coordinates the expert leaves as they were drawn all but ignored, "
+      "--scale-floor unused (see jaxirl.geometry)")
     a("--epochs", type=int, help="IRL epochs (default: the environment's, times the "
       "method's epoch scale: twice for gail and airl)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started; "

@@ -35,8 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-import envs
-from jaxirl import config, demos, distributed, experts, ppo, widths
+from jaxirl import config, demos, distributed, experts, geometry, ppo
 from jaxirl.families.base import RewardFamily
 from jaxirl.irl import IRL, Expert, frozen, make_irl
 from jaxirl.seeds import run_keys
@@ -105,19 +104,15 @@ def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
 
 
 def reward_standardiser(cfg, expert_obs: np.ndarray):
-    """The RBF reward's standardiser: the expert's, each std at least
-    ``cfg.scale_floor`` times the spread of the environment's start states
-    (``jaxirl.widths.floored_standardiser``); None (the expert's own) for 0."""
-    if not cfg.scale_floor:
-        return None
-    return widths.floored_standardiser(
-        expert_obs, cfg.scale_floor * _start_std(cfg.spec)
-    )
+    """The RBF reward's standardiser under ``cfg.geometry`` (``jaxirl.geometry``);
+    None: the expert's own."""
+    return geometry.GEOMETRIES[cfg.geometry].units(cfg, expert_obs)
 
 
-@functools.lru_cache(maxsize=8)
-def _start_std(spec) -> np.ndarray:
-    return envs.start_obs_std(spec)
+def bandit_standardiser(cfg, units):
+    """The units the bandit clusters in: the reward's ``units`` where the geometry
+    says so, else None (the expert's own)."""
+    return units if geometry.GEOMETRIES[cfg.geometry].bandit_in_units else None
 
 
 # ------------------------------------------------------------------------- machine

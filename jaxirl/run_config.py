@@ -38,6 +38,7 @@ class RunConfig:
     width_method: str = "learned"
     coverage: float = 0.5
     scale_floor: float | None = None  # default: the environment's (IRLDefaults)
+    geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     epochs: int | None = None
     ppo_updates: int | None = None
     rollout_envs: int = 32

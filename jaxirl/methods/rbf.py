@@ -20,6 +20,7 @@ from jaxirl import bandit, checks, checkpoint, distributed, outputs, pipeline, s
 from jaxirl import widths
 from jaxirl.errors import UserError
 from jaxirl.families import RBF
+from jaxirl.geometry import GEOMETRIES
 from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
 from jaxirl.methods.shared import method_row, sweep_config
 from jaxirl.pipeline import stack
@@ -38,6 +39,9 @@ def check(cfg, data=None, sweep=None) -> None:
     if not 0.0 <= cfg.scale_floor < float("inf"):
         raise UserError(
             f"--scale-floor must be a finite number >= 0, got {cfg.scale_floor}")
+    if cfg.geometry not in GEOMETRIES:
+        raise UserError(f"unknown geometry {cfg.geometry!r}; valid: "
+                        f"{', '.join(GEOMETRIES)}")
     check_counts(cfg, extra=("bandit_trials",))
     if data is None:
         return
@@ -50,12 +54,13 @@ def check(cfg, data=None, sweep=None) -> None:
             checks.check_k(k, n)
 
 
-def _choose_k(cfg, fit_obs, timings) -> tuple[int, str, float | None]:
+def _choose_k(cfg, fit_obs, timings, units) -> tuple[int, str, float | None]:
     """``(K, "given" | "bandit", silhouette)``; the bandit's history to bandit.json."""
     if cfg.k is not None:
         return int(cfg.k), "given", None
     t0 = time.perf_counter()
-    res = bandit.select_k(fit_obs, cfg.k_candidates, cfg.bandit_trials, cfg.seed)
+    res = bandit.select_k(fit_obs, cfg.k_candidates, cfg.bandit_trials, cfg.seed,
+                          standardiser=pipeline.bandit_standardiser(cfg, units))
     timings["bandit_s"] = time.perf_counter() - t0
     checkpoint.atomic_write_json(os.path.join(cfg.out, "bandit.json"), res.to_dict())
     return int(res.best_k), "bandit", float(res.best_mean)
@@ -66,10 +71,11 @@ def setup(cfg, data, seeds=None) -> Setup:
     if seeds is not None:
         raise ValueError("rbf's sweep is K x width methods x seeds: use rbf.sweep")
     timings: dict[str, float] = {}
-    k, k_source, silhouette = _choose_k(cfg, data.fit_obs, timings)
+    units = pipeline.reward_standardiser(cfg, data.fit_obs)
+    k, k_source, silhouette = _choose_k(cfg, data.fit_obs, timings, units)
     init = widths.init_rbf_info(
         data.fit_obs, k, cfg.width_method, cfg.seed, coverage=cfg.coverage,
-        standardiser=pipeline.reward_standardiser(cfg, data.fit_obs))
+        standardiser=units)
     machine = pipeline.make_machine(cfg, RBF)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
     state = machine.init(run_keys(cfg.seed).irl, init.params, hp)
@@ -138,7 +144,10 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     its rows, metrics, gap curves at the bandit's K and Table I's entries
     (``irl_wall_s`` from ``t0``, the sweep's start)."""
     rc = sweep_config(scfg, RBF_METHOD)
-    bres = bandit.select_k(data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed)
+    bres = bandit.select_k(
+        data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
+        standardiser=pipeline.bandit_standardiser(
+            rc, pipeline.reward_standardiser(rc, data.fit_obs)))
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, RBF)
     confs = configurations(scfg)

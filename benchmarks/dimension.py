@@ -1,0 +1,216 @@
+"""How the learned reward scales with the state's dimension: ``reach/d<d>[-r<r>]``.
+
+    python benchmarks/dimension.py [--dims 4,8,16,32,64] [--relevant all,2]
+        [--methods rbf,rbf-relevance,poly,airl,gail,bc] [--seeds 0,1,2]
+        [--eval-episodes 100] [--out runs/dimension] [--json FILE] [--cost-dims ...]
+
+Two variants of the goal-reaching family (``envs/reach.py``): ``all``, every coordinate
+controlled and rewarded (``reach/d<d>``), and ``r``, ``r`` relevant coordinates among
+``d - r`` distractors that are random at reset, fixed in an episode and ignored by the
+reward (``reach/d<d>-r<r>``). Each (d, variant, method, seed) is one
+``python -m jaxirl.train --demonstrator scripted`` run (the optimal controller's 20 x
+50-step demonstrations; finished runs under ``--out`` are reused), scored by its
+normalised return, (score - random) / (expert - random), over ``--eval-episodes``
+episodes. Methods: ``rbf`` (the default geometry), ``rbf-relevance`` (``--geometry
+relevance``; its runs carry the polynomial baseline beside them), ``poly``, ``airl``
+(AIRL's reward ``g``, a fresh policy), ``gail`` (its own policy), ``bc``; the rbf runs
+carry the controls (constant and random rewards).
+
+The cost of one IRL epoch (the default rbf step, compiled, median of ``--cost-epochs``
+epochs after the first) is measured in this process for each of ``--cost-dims``.
+
+Prints Markdown tables and, with ``--json``, writes every per-seed figure with the
+command, commit, versions, device and date.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[0] = ROOT
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+METHODS = {  # name -> jaxirl.train arguments
+    "rbf-relevance": ["--method", "rbf", "--geometry", "relevance"],  # + the baseline
+    "rbf": ["--method", "rbf", "--no-baseline"],
+    "poly": ["--method", "poly", "--no-controls", "--no-baseline"],
+    "airl": ["--method", "airl", "--no-controls", "--no-baseline"],
+    "gail": ["--method", "gail", "--no-controls", "--no-baseline"],
+    "bc": ["--method", "bc", "--no-controls", "--no-baseline"],
+}
+
+
+def env_name(d: int, relevant: str) -> str:
+    return f"reach/d{d}" if relevant == "all" else f"reach/d{d}-r{relevant}"
+
+
+def run_one(out: str, env: str, method: str, seed: int, episodes: int) -> dict:
+    """One run's ``table_row.json`` (made unless it is there)."""
+    run_dir = os.path.join(out, f"{env.replace('/', '-')}-{method}-s{seed}")
+    row = os.path.join(run_dir, "table_row.json")
+    if not os.path.exists(row):
+        cmd = [sys.executable, "-m", "jaxirl.train", "--env", env, *METHODS[method],
+               "--demonstrator", "scripted", "--seed", str(seed),
+               "--eval-episodes", str(episodes), "--quiet", "--out", run_dir]
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+    with open(row) as f:
+        return json.load(f)
+
+
+def epoch_cost(d: int, epochs: int) -> float:
+    """Seconds of one compiled IRL epoch of the default rbf step on ``reach/d<d>``."""
+    from jaxirl import pipeline
+    from jaxirl.methods import get_method
+    from jaxirl.run_config import RunConfig
+
+    cfg = RunConfig(env=f"reach/d{d}", demonstrator="scripted", baseline=False,
+                    out=tempfile.mkdtemp(), epochs=epochs + 1).resolved()
+    data = pipeline.load_data(cfg)
+    s = get_method("rbf").setup(cfg, data)
+    times: list[float] = []
+    pipeline.run_epochs(s.machine.irl.step, pipeline.stack([s.state]), s.expert,
+                        epochs + 1, callbacks=[lambda *_: times.append(time.perf_counter())])
+    return statistics.median(np.diff(times))
+
+
+def _summary(rows: list[dict]) -> dict:
+    scores = [r["normalised"][r["scored_policy"]] for r in rows]
+    out = {"mean": float(np.mean(scores)), "worst": float(np.min(scores)),
+           "per_seed": [float(x) for x in scores]}
+    for c in ("constant_control", "random_control", "poly_baseline"):
+        vals = [r["normalised"].get(c) for r in rows if r["normalised"].get(c) is not None]
+        if vals:
+            out[c] = float(np.mean(vals))
+    return out
+
+
+def plot(results: list[dict], costs: dict, path: str) -> None:
+    """Normalised return (worst seed) against d per variant and method, and the
+    epoch's cost against d."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    variants = sorted({r["relevant"] for r in results})
+    fig, axes = plt.subplots(1, len(variants) + 1, figsize=(4.2 * (len(variants) + 1), 3.4))
+    for ax, v in zip(axes, variants):
+        rows = [r for r in results if r["relevant"] == v]
+        for m in dict.fromkeys(r["method"] for r in rows):
+            pts = sorted((r["d"], r["worst"]) for r in rows if r["method"] == m)
+            ax.plot(*zip(*pts), marker="o", label=f"{m} (worst seed)")
+        pts = sorted((r["d"], r["poly_baseline"]) for r in rows if "poly_baseline" in r)
+        if pts:
+            ax.plot(*zip(*pts), marker="s", ls="--", label="polynomial (mean)")
+        pts = sorted((r["d"], r["constant_control"]) for r in rows
+                     if "constant_control" in r and r["method"] == "rbf-relevance")
+        if pts:
+            ax.plot(*zip(*pts), marker="x", ls=":", c="gray", label="constant reward")
+        ax.axhline(0.9, c="k", lw=0.5)
+        ax.set_xscale("log", base=2)
+        ax.set_ylim(-0.2, 1.05)
+        ax.set_xlabel("state dimension d")
+        ax.set_title("every coordinate relevant" if v == "all" else f"{v} relevant of d")
+    axes[0].set_ylabel("normalised return, fresh policy")
+    axes[0].legend(fontsize=7)
+    if costs:
+        ax = axes[-1]
+        ds = sorted(costs)
+        ax.plot(ds, [costs[d] for d in ds], marker="o")
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("state dimension d")
+        ax.set_ylabel("seconds per IRL epoch (rbf)")
+        ax.set_title("cost of one epoch")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--dims", default="4,8,16,32,64")
+    p.add_argument("--relevant", default="all,2",
+                   help="variants: 'all' and/or numbers of relevant coordinates")
+    p.add_argument("--methods", default=",".join(METHODS))
+    p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--out", default=os.path.join("runs", "dimension"))
+    p.add_argument("--json", help="write every figure here")
+    p.add_argument("--cost-dims", default="4,8,16,32,64",
+                   help="dimensions whose epoch cost is timed ('' for none)")
+    p.add_argument("--cost-epochs", type=int, default=5)
+    p.add_argument("--plot", help="draw both curves into this PNG")
+    a = p.parse_args(argv)
+    dims = [int(x) for x in a.dims.split(",") if x]
+    variants = [v for v in a.relevant.split(",") if v]
+    methods = [m for m in a.methods.split(",") if m]
+    seeds = [int(s) for s in a.seeds.split(",") if s]
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown:
+        print(f"error: unknown methods {', '.join(unknown)}; known: {', '.join(METHODS)}",
+              file=sys.stderr)
+        return 2
+    results = []
+    for v in variants:
+        for d in dims:
+            if v != "all" and int(v) >= d:
+                continue
+            env = env_name(d, v)
+            for m in methods:
+                rows = [run_one(a.out, env, m, s, a.eval_episodes) for s in seeds]
+                results.append({"env": env, "d": d, "relevant": v, "method": m,
+                                "seeds": seeds, **_summary(rows)})
+                r = results[-1]
+                print(f"{env:16s} {m:14s} mean {r['mean']:.3f} worst {r['worst']:.3f}",
+                      flush=True)
+    costs = {int(d): epoch_cost(int(d), a.cost_epochs)
+             for d in a.cost_dims.split(",") if d}
+    print("\n| env | method | seeds | normalised mean | worst seed | constant | random "
+          "| polynomial |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        extra = [r.get(k) for k in ("constant_control", "random_control", "poly_baseline")]
+        cells = " | ".join("" if x is None else f"{x:.3f}" for x in extra)
+        print(f"| {r['env']} | {r['method']} | {len(r['seeds'])} | {r['mean']:.3f} | "
+              f"{r['worst']:.3f} | {cells} |")
+    if costs:
+        print("\n| d | seconds per IRL epoch (rbf, default) |\n|---|---|")
+        for d, s in costs.items():
+            print(f"| {d} | {s:.3f} |")
+    if a.plot:
+        plot(results, costs, a.plot)
+    if a.json:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT,
+                                capture_output=True, text=True).stdout.strip()
+        record = {
+            "benchmark": "dimension",
+            "command": " ".join(["python", "benchmarks/dimension.py",
+                                 *(argv if argv is not None else sys.argv[1:])]),
+            "results": results, "epoch_cost_s": costs,
+            "eval_episodes": a.eval_episodes, "commit": commit,
+            "versions": {"python": platform.python_version(), "jax": jax.__version__},
+            "device": f"{platform.processor() or platform.machine()}, "
+                      f"{os.cpu_count()} CPUs",
+            "date": datetime.date.today().isoformat(),
+        }
+        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
+        with open(a.json + ".tmp", "w") as f:
+            json.dump(record, f, indent=1)
+        os.replace(a.json + ".tmp", a.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

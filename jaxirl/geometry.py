@@ -1,0 +1,131 @@
+"""The RBF reward's geometry: the per-coordinate units its kernels measure distance in.
+
+Host-side (numpy). A geometry maps the expert's states, and the environment's start
+states (where every fresh learner begins, ``envs.start_obs``), to the ``Standardiser``
+that the centres, the widths and the features all use; the kernels are isotropic in its
+units, so it decides which coordinates a kernel resolves.
+
+``expert`` (the report's): the expert's own mean and std, each std raised to at least
+``scale_floor`` times the spread of the start states
+(``jaxirl.widths.floored_standardiser``; the floor a per-environment setting).
+
+``relevance``: units from the data alone, nothing to set per environment::
+
+    s_j   = max(expert_std_j, start_std_j) / max(rho_j, RELEVANCE_FLOOR)
+    rho_j = max(KS(expert_j, start_j) - KS(expert_j first half, second half), 0),
+            divided by its largest value over j
+
+The numerator is the scale floor at 1: however steady the demonstrator, a kernel is
+never narrower than the spread a learner starts with, so a fresh learner finds a slope,
+not a needle. ``KS`` is the two-sample Kolmogorov-Smirnov statistic: a coordinate is
+relevant in so far as the expert's distribution over it differs from the start
+distribution by more than the expert's first half of the demonstrations differs from
+its second half (the statistic's own noise, large for a coordinate drawn at reset and
+fixed within an episode: brax reacher's target). A coordinate the expert leaves as it
+was drawn is measured in units ``1 / RELEVANCE_FLOOR`` times wider: kernels stretch
+along it and the reward all but ignores it. A coordinate constant in every state is
+dropped (``DROPPED_STD``). If no coordinate is relevant, every ``rho_j`` is 1.
+
+The start states, not a random policy's: on a task whose state drifts without bound
+once it fails (seals' CartPole) a random policy's spread is that drift, and units that
+wide leave the pole's angle unresolved (seals/CartPole-v0, seed 0: normalised 0.15
+against 1.00 from the start states).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+import envs
+from jaxirl.errors import UserError
+from jaxirl.features import STD_FLOOR, Standardiser, fit_standardiser
+from jaxirl.widths import floored_standardiser
+
+RELEVANCE_FLOOR = 0.05
+DROPPED_STD = 1e6
+
+
+def ks_statistics(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``[d]`` two-sample Kolmogorov-Smirnov statistic of each column of ``a [n, d]``
+    against ``b [m, d]``: the largest gap between their empirical CDFs, in [0, 1]."""
+    out = np.empty(a.shape[1])
+    for j in range(a.shape[1]):
+        x, y = np.sort(a[:, j]), np.sort(b[:, j])
+        grid = np.concatenate([x, y])
+        cdf_x = np.searchsorted(x, grid, side="right") / len(x)
+        cdf_y = np.searchsorted(y, grid, side="right") / len(y)
+        out[j] = np.abs(cdf_x - cdf_y).max()
+    return out
+
+
+def relevance(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """``[d]`` relevance ``rho_j`` in [0, 1] of each coordinate (module docstring)."""
+    half = len(expert) // 2
+    noise = ks_statistics(expert[:half], expert[half:])
+    rho = np.maximum(ks_statistics(expert, start) - noise, 0.0)
+    top = rho.max()
+    return rho / top if top > 0 else np.ones_like(rho)
+
+
+def relevance_standardiser(expert: np.ndarray, start: np.ndarray) -> Standardiser:
+    """The ``relevance`` geometry's standardiser of expert states ``[N, d]`` (in the
+    order of their episodes) and start states ``[M, d]``."""
+    x = np.asarray(expert, np.float64)
+    y = np.asarray(start, np.float64)
+    if y.ndim != 2 or y.shape[1] != x.shape[1] or not np.all(np.isfinite(y)):
+        raise UserError(f"start states must be finite, shape [M, {x.shape[1]}]; "
+                        f"got {y.shape}")
+    fit = fit_standardiser(x)
+    spread = np.maximum(x.std(0), y.std(0))
+    std = spread / np.maximum(relevance(x, y), RELEVANCE_FLOOR)
+    std = np.where(spread > STD_FLOOR, std, DROPPED_STD)
+    return fit._replace(std=std)
+
+
+def expert_units(cfg, expert_obs: np.ndarray) -> Standardiser | None:
+    """The ``expert`` geometry: the expert's std, each at least ``cfg.scale_floor``
+    times the spread of the environment's start states; None (the expert's own,
+    fitted with the centres) for a floor of 0."""
+    if not cfg.scale_floor:
+        return None
+    return floored_standardiser(expert_obs, cfg.scale_floor * _start_std(cfg.spec))
+
+
+def _start_std(spec) -> np.ndarray:
+    return _start_obs(spec).std(axis=0)
+
+
+def relevance_units(cfg, expert_obs: np.ndarray) -> Standardiser:
+    """The ``relevance`` geometry against the environment's start states (the 1024
+    the scale floor reads, so reset once)."""
+    return relevance_standardiser(expert_obs, _start_obs(cfg.spec))
+
+
+@functools.lru_cache(maxsize=8)
+def _start_obs(spec) -> np.ndarray:
+    return envs.start_obs(spec)
+
+
+class Geometry(NamedTuple):
+    """A geometry as a value.
+
+    Attributes:
+      units: ``(cfg, expert_obs [N, d]) -> Standardiser | None`` (None: the expert's
+        own).
+      bandit_in_units: whether the bandit's KMeans and silhouette run in these units
+        (else in the expert's own, as the report's: its K then separates whatever
+        spreads the expert's states, distractors included).
+    """
+
+    units: Callable[..., Standardiser | None]
+    bandit_in_units: bool
+
+
+GEOMETRIES: dict[str, Geometry] = {
+    "expert": Geometry(expert_units, bandit_in_units=False),
+    "relevance": Geometry(relevance_units, bandit_in_units=True),
+}

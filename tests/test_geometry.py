@@ -1,0 +1,104 @@
+"""Tests of jaxirl.geometry: the reward's units inferred from the data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import ks_2samp
+
+import envs
+from jaxirl.errors import UserError
+from jaxirl.geometry import (
+    DROPPED_STD,
+    GEOMETRIES,
+    RELEVANCE_FLOOR,
+    ks_statistics,
+    relevance,
+    relevance_standardiser,
+)
+from jaxirl.run_config import RunConfig
+
+
+def test_ks_statistics_is_scipys() -> None:
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(300, 3)), rng.normal(0.3, 1.5, size=(200, 3))
+    a[:50, 2] = 0.0  # ties
+    want = [ks_2samp(a[:, j], b[:, j]).statistic for j in range(3)]
+    np.testing.assert_allclose(ks_statistics(a, b), want, rtol=1e-12)
+
+
+def _expert(rng, n_episodes, steps, relevant, d) -> np.ndarray:
+    """An expert's episodes: from uniform starts in [-1, 1]^d the ``relevant``
+    coordinates go to 0.5 and stay; the other ``d - relevant`` keep their start values
+    for the episode (distractors)."""
+    out = []
+    for _ in range(n_episodes):
+        start = rng.uniform(-1, 1, d)
+        x = np.tile(start, (steps, 1))
+        gap = 0.5 - start[:relevant]
+        t = np.arange(steps)[:, None]
+        x[:, :relevant] = start[:relevant] + np.clip(0.1 * t, 0, np.abs(gap)) * np.sign(gap)
+        out.append(x)
+    return np.concatenate(out)
+
+
+def test_relevance_finds_two_relevant_coordinates_of_twelve() -> None:
+    """A reward that depends on 2 of 12 coordinates, distractors fixed within an
+    episode (20 distinct values each, so the KS statistic is noisy there): relevance
+    picks the 2 and all but drops the 10; the units stretch the 10 accordingly."""
+    rng = np.random.default_rng(1)
+    expert = _expert(rng, 20, 50, 2, 12)
+    start = rng.uniform(-1, 1, (1024, 12))
+    rho = relevance(expert, start)
+    assert rho[:2].min() > 0.8
+    assert rho[2:].max() < 0.2
+    std = relevance_standardiser(expert, start).std
+    assert std[2:].min() > 4 * std[:2].max()
+
+
+def test_every_coordinate_relevant_gives_even_units() -> None:
+    rng = np.random.default_rng(2)
+    rho = relevance(_expert(rng, 20, 50, 8, 8), rng.uniform(-1, 1, (1024, 8)))
+    assert rho.min() > 0.5  # within the statistic's noise of one another
+
+
+def test_a_steady_expert_gives_no_needle() -> None:
+    """Units are never narrower than the start states' spread, however steady the
+    expert: a fresh learner sees a slope, not a spike."""
+    rng = np.random.default_rng(3)
+    expert = rng.normal(0.0, [0.005, 1.0], size=(2000, 2))
+    start = rng.normal(0.0, [0.03, 0.01], size=(1024, 2))
+    std = relevance_standardiser(expert, start).std
+    assert std[0] >= start[:, 0].std() and std[1] >= expert[:, 1].std() * (1 - 1e-12)
+
+
+def test_constant_coordinates_are_dropped_and_nothing_relevant_is_even() -> None:
+    rng = np.random.default_rng(4)
+    expert = np.c_[rng.normal(size=(500, 2)), np.full(500, 3.0)]
+    start = np.c_[rng.normal(size=(400, 2)), np.full(400, 3.0)]
+    s = relevance_standardiser(expert, start)
+    assert s.std[2] == DROPPED_STD
+    assert np.all(np.isfinite(s.std)) and np.all(s.std[:2] > 0)
+    # expert and start alike: no coordinate stands out
+    np.testing.assert_allclose(relevance(expert[:, :2], expert[:, :2]), 1.0)
+    assert RELEVANCE_FLOOR > 0
+
+
+def test_bad_start_states_are_a_user_error() -> None:
+    with pytest.raises(UserError, match="start states"):
+        relevance_standardiser(np.zeros((10, 3)), np.zeros((10, 2)))
+    with pytest.raises(UserError, match="start states"):
+        relevance_standardiser(np.zeros((10, 2)), np.full((10, 2), np.nan))
+
+
+def test_the_expert_geometry_is_the_scale_floor() -> None:
+    """``expert`` with a floor is ``floored_standardiser`` on the start states' spread;
+    without one, None (the expert's own)."""
+    rng = np.random.default_rng(5)
+    obs = rng.normal(0, 0.001, size=(300, 4))
+    cfg = RunConfig(env="seals/CartPole-v0").resolved()
+    std = GEOMETRIES["expert"].units(cfg, obs).std
+    np.testing.assert_allclose(std, np.maximum(obs.std(0), envs.start_obs_std(cfg.env)))
+    assert GEOMETRIES["expert"].units(RunConfig(env="Pendulum-v1").resolved(), obs) is None
+    rel = GEOMETRIES["relevance"].units(cfg, obs).std
+    assert np.all(rel >= envs.start_obs_std(cfg.env))
