@@ -26,10 +26,8 @@ command, commit, versions, device and date.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -39,8 +37,9 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[0] = ROOT
 
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
+
+from benchmarks.provenance import provenance, write_json  # noqa: E402
 
 METHODS = {  # name -> jaxirl.train arguments
     "rbf-relevance": ["--method", "rbf", "--geometry", "relevance"],  # + the baseline
@@ -192,23 +191,9 @@ def main(argv=None) -> int:
     if a.plot:
         plot(results, costs, a.plot)
     if a.json:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip()
-        record = {
-            "benchmark": "dimension",
-            "command": " ".join(["python", "benchmarks/dimension.py",
-                                 *(argv if argv is not None else sys.argv[1:])]),
-            "results": results, "epoch_cost_s": costs,
-            "eval_episodes": a.eval_episodes, "commit": commit,
-            "versions": {"python": platform.python_version(), "jax": jax.__version__},
-            "device": f"{platform.processor() or platform.machine()}, "
-                      f"{os.cpu_count()} CPUs",
-            "date": datetime.date.today().isoformat(),
-        }
-        os.makedirs(os.path.dirname(os.path.abspath(a.json)), exist_ok=True)
-        with open(a.json + ".tmp", "w") as f:
-            json.dump(record, f, indent=1)
-        os.replace(a.json + ".tmp", a.json)
+        write_json(a.json, {"benchmark": "dimension", "results": results,
+                            "epoch_cost_s": costs, "eval_episodes": a.eval_episodes,
+                            **provenance("benchmarks/dimension.py", argv)})
     return 0
 
 
