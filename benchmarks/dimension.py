@@ -74,13 +74,14 @@ def epoch_cost(d: int, epochs: int) -> float:
     from jaxirl.methods import get_method
     from jaxirl.run_config import RunConfig
 
-    cfg = RunConfig(env=f"reach/d{d}", demonstrator="scripted", baseline=False,
-                    out=tempfile.mkdtemp(), epochs=epochs + 1).resolved()
-    data = pipeline.load_data(cfg)
-    s = get_method("rbf").setup(cfg, data)
     times: list[float] = []
-    pipeline.run_epochs(s.machine.irl.step, pipeline.stack([s.state]), s.expert,
-                        epochs + 1, callbacks=[lambda *_: times.append(time.perf_counter())])
+    with tempfile.TemporaryDirectory() as out:
+        cfg = RunConfig(env=f"reach/d{d}", demonstrator="scripted", baseline=False,
+                        out=out, epochs=epochs + 1).resolved()
+        s = get_method("rbf").setup(cfg, pipeline.load_data(cfg))
+        pipeline.run_epochs(s.machine.irl.step, pipeline.stack([s.state]), s.expert,
+                            epochs + 1,
+                            callbacks=[lambda *_: times.append(time.perf_counter())])
     return statistics.median(np.diff(times))
 
 

@@ -102,9 +102,8 @@ def configurations(scfg) -> list[tuple[str, int, int]]:
             for s in range(scfg.seeds)]
 
 
-def _init_states(scfg, machine, fit_obs):
+def _init_states(scfg, machine, fit_obs, std):
     rc, k_max = scfg.run, max(scfg.ks)
-    std = pipeline.reward_standardiser(rc, fit_obs)
     shaped = "covariance" in scfg.width_methods  # one shape for every stacked state
     return stack([
         machine.init(
@@ -144,17 +143,16 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     its rows, metrics, gap curves at the bandit's K and Table I's entries
     (``irl_wall_s`` from ``t0``, the sweep's start)."""
     rc = sweep_config(scfg, RBF_METHOD)
-    bres = bandit.select_k(
-        data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
-        standardiser=pipeline.bandit_standardiser(
-            rc, pipeline.reward_standardiser(rc, data.fit_obs)))
+    units = pipeline.reward_standardiser(rc, data.fit_obs)
+    bres = bandit.select_k(data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
+                           standardiser=pipeline.bandit_standardiser(rc, units))
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, RBF)
     confs = configurations(scfg)
     bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
-        machine.irl.step, _init_states(scfg, machine, data.fit_obs), data.expert,
+        machine.irl.step, _init_states(scfg, machine, data.fit_obs, units), data.expert,
         rc.epochs, scfg.chunk_size, [tick],
     )
     t_irl = time.perf_counter() - t0
