@@ -124,11 +124,22 @@ class RBFReward(nn.Module):
         k_max: number of centre slots ``K_max``.
         dim: state dimension ``d``.
         init_params: optional initial values (shapes ``[k_max, dim]`` etc.).
+        covariance: whether ``log_chol`` is ``[k_max, dim, dim]`` (shaped kernels, the
+          ``covariance`` width method's) or ``[k_max, 0, 0]`` (isotropic, what
+          ``init_rbf`` gives every other width method); None: as ``init_params`` has
+          it, shaped without them.
     """
 
     k_max: int
     dim: int
     init_params: RBFParams | None = None
+    covariance: bool | None = None
+
+    def _chol_size(self) -> int:
+        cov = self.covariance
+        if cov is None:
+            cov = self.init_params is None or jnp.shape(self.init_params.log_chol)[-1] > 0
+        return self.dim if cov else 0
 
     @staticmethod
     def variables_from(params: RBFParams) -> dict[str, dict[str, Any]]:
@@ -149,7 +160,9 @@ class RBFReward(nn.Module):
     ) -> tuple[RBFReward, dict[str, dict[str, Any]]]:
         """A module sized for ``params`` and its variables dict."""
         k_max, dim = jnp.shape(params.centres)
-        return cls(k_max=int(k_max), dim=int(dim)), cls.variables_from(params)
+        shaped = jnp.shape(params.log_chol)[-1] > 0
+        return (cls(k_max=int(k_max), dim=int(dim), covariance=bool(shaped)),
+                cls.variables_from(params))
 
     @staticmethod
     def to_params(variables: dict[str, dict[str, Any]]) -> RBFParams:
@@ -168,12 +181,12 @@ class RBFReward(nn.Module):
     def _defaults(self) -> dict[str, dict[str, Any]]:
         if self.init_params is not None:
             return self.variables_from(self.init_params)
-        k, d = self.k_max, self.dim
+        k, d, c = self.k_max, self.dim, self._chol_size()
         return self.variables_from(
             RBFParams(
                 centres=jnp.zeros((k, d)),
                 log_widths=jnp.zeros((k,)),
-                log_chol=jnp.zeros((k, d, d)),
+                log_chol=jnp.zeros((k, c, c)),
                 weights=jnp.zeros((k,)),
                 bias=jnp.zeros(()),
                 mask=jnp.ones((k,)),
@@ -188,7 +201,7 @@ class RBFReward(nn.Module):
         shapes = {
             "centres": (self.k_max, self.dim),
             "log_widths": (self.k_max,),
-            "log_chol": (self.k_max, self.dim, self.dim),
+            "log_chol": (self.k_max, self._chol_size(), self._chol_size()),
             "weights": (self.k_max,),
             "bias": (),
             "mask": (self.k_max,),

@@ -15,6 +15,7 @@ import numpy as np
 from sklearn.metrics import pairwise_distances
 from sklearn.neighbors import NearestNeighbors
 
+from jaxirl.clustering import estimate_intrinsic_dim
 from jaxirl.features import LOG_SCALE_MAX, LOG_SCALE_MIN
 
 __all__ = [
@@ -25,8 +26,10 @@ __all__ = [
     "cluster_widths",
     "covariance_widths",
     "coverage_floors",
+    "density_dim",
     "density_widths",
     "median_heuristic",
+    "method_widths",
 ]
 
 MIN_WIDTH: float = 1e-3
@@ -150,3 +153,33 @@ def covariance_widths(
         log_chol[i] = np.tril(chol, -1) + np.diag(np.log(np.diag(chol)))
         sigma[i] = 1.0  # log_widths 0: the shape lives in log_chol
     return sigma, log_chol
+
+
+def density_dim(
+    z: np.ndarray, intrinsic_dim: int | None, seed: int
+) -> tuple[int, str]:
+    """``density``'s ``(d, source)``: the given dimension, else TwoNN's estimate."""
+    if intrinsic_dim is None:
+        return estimate_intrinsic_dim(z, seed=seed), "twonn"
+    return int(intrinsic_dim), "given"
+
+
+def method_widths(width_method, z, centres, labels, h, sigma_cluster, floors,
+                   shape_d, intrinsic_dim, seed, cov_eps):
+    """``(sigma [K], log_chol [K, shape_d, shape_d], intrinsic dim, its source)`` of
+    ``width_method`` (``jaxirl.widths``' docstring) on standardised states ``z`` and
+    their KMeans ``centres``/``labels``, given the median heuristic ``h``, the floored
+    cluster widths and the coverage ``floors``."""
+    k = len(centres)
+    log_chol = np.zeros((k, shape_d, shape_d))
+    dim_used, dim_source = intrinsic_dim, None
+    if width_method == "fixed":
+        sigma = np.full(k, max(h, float(np.median(floors))))
+    elif width_method == "density":
+        dim_used, dim_source = density_dim(z, intrinsic_dim, seed)
+        sigma = np.maximum(density_widths(z, centres, dim_used, h), floors)
+    elif width_method in ("cluster", "learned"):
+        sigma = sigma_cluster
+    else:  # covariance
+        sigma, log_chol = covariance_widths(z, labels, sigma_cluster, floors, cov_eps)
+    return sigma, log_chol, dim_used, dim_source

@@ -3,7 +3,7 @@
 Not traced: this module touches scikit-learn and numpy RNGs and returns the
 initial pytrees that the jitted IRL core consumes.
 
-Pipeline of :func:`init_rbf` (METHOD.md section 3)::
+Pipeline of :func:`init_rbf` (docs/method.md, "Kernel widths")::
 
     z        = (states - mean) / std        # expert standardiser
     centres  = KMeans(K, n_init, seed).fit(z)   # jaxirl.clustering
@@ -42,22 +42,18 @@ kernel's width is raised to at least ``coverage * r_i``, ``r_i`` the distance fr
 1989); ``fixed`` takes the median of those floors, ``covariance`` floors the
 eigenvalues of ``Sigma_i`` at ``floor_i^2``. Without it an expert that rests in one
 state ruins every method: when most expert states pile up at one point (a swing-up
-expert holding its goal), the median heuristic is 0.01 and the resting cluster's width
-0.04 standardised units, a needle of a reward that a fresh PPO never finds (in one
-such run a mean return of -1630 against -151 with the floor). ``coverage=0`` gives the
-raw definitions above.
+expert holding its goal), the median heuristic and the resting cluster's width shrink
+to a needle of a reward that a fresh PPO never finds. ``coverage=0`` gives the raw
+definitions above.
 
 Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default the
-environment's ``IRLDefaults.scale_floor``: 1 on the CartPoles, 0 elsewhere): the
-standardiser's per-coordinate std is raised to at least ``scale_floor`` times the std of
-the environment's start states. A very steady demonstrator (a hand-written CartPole
-controller holds the pole angle within a std of 0.0056 rad, a PPO expert 0.011-0.019)
-otherwise makes kernels so narrow in that coordinate that a fresh learner, which starts
-with a spread of 0.029, finds no reward to climb (README, "Demonstrations from other
-demonstrators": 5 of 5 seeds at the demonstrator's 500 with ``scale_floor=1``, against
-3 of 5 without it and 4 of 5 with 0.5). Not a default for every environment: where the
-expert converges from a wide start (a regulation task), the floor blurs the goal it
-converged to.
+environment's ``IRLDefaults.scale_floor``): the standardiser's per-coordinate std is
+raised to at least ``scale_floor`` times the std of the environment's start states. A
+very steady demonstrator (a hand-written CartPole controller holds the pole far closer
+to upright than CartPole's start states scatter it) otherwise makes kernels so narrow
+in that coordinate that a fresh learner finds no reward to climb (CHANGELOG.md, "The
+scale floor"). Not a default for every environment: where the expert converges from a
+wide start (a regulation task), the floor blurs the goal it converged to.
 
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
@@ -88,10 +84,9 @@ from jaxirl.width_rules import (
     MIN_WIDTH,
     clamped_log_widths,
     cluster_widths,
-    covariance_widths,
     coverage_floors,
-    density_widths,
     median_heuristic,
+    method_widths,
 )
 
 # The names from clustering and width_rules listed here are re-exported: callers
@@ -209,15 +204,6 @@ def _standardiser_arrays(
     return mean, std
 
 
-def _density_dim(
-    z: np.ndarray, intrinsic_dim: int | None, seed: int
-) -> tuple[int, str]:
-    """``density``'s ``(d, source)``: the given dimension, else TwoNN's estimate."""
-    if intrinsic_dim is None:
-        return estimate_intrinsic_dim(z, seed=seed), "twonn"
-    return int(intrinsic_dim), "given"
-
-
 def _padded_params(
     centres: np.ndarray,
     log_w: np.ndarray,
@@ -319,17 +305,9 @@ def init_rbf_info(
     elif width_method == "covariance" and not covariance:
         raise ValueError("the covariance width method needs covariance=True")
     shape_d = x.shape[1] if covariance else 0
-    log_chol = np.zeros((k, shape_d, shape_d))
-    dim_used, dim_source = intrinsic_dim, None
-    if width_method == "fixed":
-        sigma = np.full(k, max(h, float(np.median(floors))))
-    elif width_method == "density":
-        dim_used, dim_source = _density_dim(z, intrinsic_dim, seed)
-        sigma = np.maximum(density_widths(z, centres, dim_used, h), floors)
-    elif width_method in ("cluster", "learned"):
-        sigma = sigma_cluster
-    else:  # covariance
-        sigma, log_chol = covariance_widths(z, labels, sigma_cluster, floors, cov_eps)
+    sigma, log_chol, dim_used, dim_source = method_widths(
+        width_method, z, centres, labels, h, sigma_cluster, floors, shape_d,
+        intrinsic_dim, seed, cov_eps)
     log_w = clamped_log_widths(sigma)
     diag = np.clip(
         np.diagonal(log_chol, axis1=1, axis2=2), LOG_SCALE_MIN, LOG_SCALE_MAX

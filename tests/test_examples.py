@@ -2,6 +2,7 @@
 
 import importlib.util
 import os
+import sys
 
 import pytest
 
@@ -12,6 +13,7 @@ def _load(name):
     spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "examples",
                                                                      f"{name}.py"))
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses (a Flax module) look their module up there
     spec.loader.exec_module(mod)
     return mod
 
@@ -29,3 +31,9 @@ def test_custom_env_example_learns_a_reward_that_trains_a_fresh_policy(tmp_path)
     assert fresh > r["constant_control"]["mean"] and fresh > r["random_control"]["mean"]
     assert row["corr_expert"] is not None and row["epic"] is not None
     assert os.path.exists(tmp_path / "run" / "expert_vs_learned.png")
+
+
+def test_reward_in_jax_example_runs(capsys):
+    # the reward as a pure function and as a Flax module, isotropic kernels included
+    _load("reward_in_jax").main()
+    assert "learned RBF weights" in capsys.readouterr().out

@@ -278,6 +278,23 @@ def test_linen_module_matches_reward_and_needs_no_rng() -> None:
         RBFReward(k_max=K + 1, dim=D, init_params=params).init({}, states)
 
 
+def test_linen_module_takes_isotropic_params() -> None:
+    # init_rbf's params without the covariance method carry log_chol [K, 0, 0]: the
+    # module sized by them (given, or inferred from init_params) computes the reward.
+    from jaxirl.widths import init_rbf
+
+    expert = np.asarray(_states(9, n=60))
+    params = init_rbf(expert, 3, "cluster", seed=0)
+    assert np.shape(params.log_chol) == (3, 0, 0)
+    states = _states(10)
+    for mod in (RBFReward(k_max=3, dim=D, init_params=params),
+                RBFReward.from_params(params)[0].copy(init_params=params)):
+        out = mod.apply(mod.init({}, states), states)
+        np.testing.assert_allclose(out, reward(params, states), rtol=1e-6)
+    with pytest.raises(ValueError, match="shape"):
+        RBFReward(k_max=3, dim=D, init_params=params, covariance=True).init({}, states)
+
+
 def test_linen_module_inside_bigger_model() -> None:
     p0 = make_rbf(seed=8)
 
