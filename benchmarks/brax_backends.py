@@ -2,7 +2,7 @@
 
     python benchmarks/brax_backends.py [--envs inverted_pendulum,inverted_double_pendulum]
         [--backends spring,positional,generalized] [--repeats 5] [--seeds 6]
-        [--eval-episodes 20]
+        [--eval-episodes 20] [--json FILE]
 
 Per environment and backend, side by side in one process:
   - env steps/s of a jitted scan of 16 environments x 128 random steps (the PPO
@@ -13,6 +13,8 @@ Per environment and backend, side by side in one process:
     in the JAX environment, as the mean over seeds and the worst seed. One seed can
     hide a backend whose physics makes PPO unreliable (spring on inverted_pendulum).
 Ratios are against the environment's default backend (``brax_suite.default_backend``).
+``--json FILE`` also writes every repeat's and every seed's figures with the command,
+commit, versions, device and date.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
+from benchmarks.provenance import provenance, write_json
 from envs import brax_suite  # noqa: E402
 from envs import episodes as episodes_lib  # noqa: E402
 from jaxirl import ppo  # noqa: E402
@@ -84,11 +87,13 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--seeds", type=int, default=6, help="PPO experts a backend")
     p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--json", help="also write every repeat's and seed's figures here")
     args = p.parse_args(argv)
     backends = args.backends.split(",")
     print(f"jax {jax.__version__} on {jax.devices()[0].device_kind}, "
           f"{os.cpu_count()} CPUs; default backend {brax_suite.DEFAULT_BACKEND} "
           f"(per environment: brax_suite.default_backend)")
+    record = []
     for env_name in args.envs.split(","):
         names = {b: f"brax/{env_name}@{b}" for b in backends}
         steppers = {b: stepper(n) for b, n in names.items()}
@@ -113,6 +118,18 @@ def main(argv=None) -> None:
         for b, (rate, cs, ts, ret, _) in rows.items():
             print(f"{b:<12}{rate:>10.0f}{rate / ref[0]:>7.2f}{cs:>11.1f}{ts:>9.1f}"
                   f"{ts / ref[2]:>7.2f}{ret.mean():>15.1f}{ret.min():>12.1f}")
+        record.append({
+            "env": env_name, "default_backend": brax_suite.default_backend(env_name),
+            "ppo_steps": ref[4],
+            "backends": [{"backend": b, "step_s": times[b], "compile_s": cs,
+                          "train_s": ts, "seed_returns": ret}
+                         for b, (_, cs, ts, ret, _) in rows.items()]})
+    if args.json:
+        write_json(args.json, {
+            "benchmark": "brax_backends", "num_envs": NUM_ENVS, "num_steps": NUM_STEPS,
+            "repeats": args.repeats, "seeds": args.seeds,
+            "eval_episodes": args.eval_episodes, "results": record,
+            **provenance("benchmarks/brax_backends.py", argv)})
 
 
 if __name__ == "__main__":

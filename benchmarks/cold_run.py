@@ -22,10 +22,8 @@ programs and at most 0.75x the wall time of the old code.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import shlex
 import statistics
 import subprocess
@@ -36,9 +34,8 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[0] = ROOT
 
-import jax  # noqa: E402
-
 import envs  # noqa: E402
+from benchmarks.provenance import provenance, write_json
 from jaxirl.pipeline import load_data  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
 
@@ -127,20 +124,12 @@ def main(argv=None) -> int:
     print("\nthe same numbers (metrics.jsonl, reward.msgpack, returns) in every "
           f"repeat: {all(same)}")
     if a.json:
-        record = {
-            "benchmark": "cold_run",
-            "command": " ".join(["python", *sys.argv[:1], *(argv or sys.argv[1:])]),
-            "args": args, "repeats": a.repeats,
+        write_json(a.json, {
+            "benchmark": "cold_run", "args": args, "repeats": a.repeats,
             "old": {"ref": a.old, "commit": _commit(a.old), "runs": runs["old"]},
             "new": {"commit": _commit("HEAD"), "runs": runs["new"]},
             "median": med, "ratio": ratio, "same_numbers": same,
-            "versions": {"python": platform.python_version(), "jax": jax.__version__},
-            "device": f"{platform.processor() or platform.machine()}, "
-                      f"{os.cpu_count()} CPUs",
-            "date": datetime.date.today().isoformat(),
-        }
-        with open(a.json, "w") as f:
-            json.dump(record, f, indent=1)
+            **provenance("benchmarks/cold_run.py", argv)})
     return 0
 
 

@@ -1,12 +1,14 @@
 """The persistent compilation cache: the default ``python -m jaxirl.train`` three ways.
 
-    python benchmarks/compile_cache.py [--repeats 2] [--args "..."]
+    python benchmarks/compile_cache.py [--repeats 2] [--args "..."] [--json FILE]
 
 Each repeat runs, one after another in fresh processes: the command with the cache off
 (``JAXIRL_COMPILE_CACHE=0``), with a cold cache (an empty folder) and with that same
 cache warm (the run again). The expert and its demonstrations come from the usual
 cache (made once, before timing), so only compilation differs. Prints the median wall
 of each and the ratios against the cache-off run; the target is warm <= 0.7x cold.
+``--json FILE`` also writes every repeat's wall time with the command, commit,
+versions, device and date.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[0] = ROOT
 
 import envs  # noqa: E402
+from benchmarks.provenance import provenance, write_json
 from jaxirl.pipeline import load_data  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
 
@@ -45,6 +48,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--args", default="", help="extra jaxirl.train arguments")
+    p.add_argument("--json", help="also write every repeat's wall time here")
     a = p.parse_args(argv)
     args = shlex.split(a.args)
     experts = envs.cache_root()
@@ -65,6 +69,10 @@ def main(argv=None) -> int:
     for k in ("off", "cold", "warm"):
         print(f"| {k} | {med[k]:.1f} | {med[k] / med['off']:.2f}x | "
               f"{med[k] / med['cold']:.2f}x |")
+    if a.json:
+        write_json(a.json, {"benchmark": "compile_cache", "args": args,
+                            "repeats": a.repeats, "wall_s": walls,
+                            **provenance("benchmarks/compile_cache.py", argv)})
     return 0
 
 

@@ -1,6 +1,6 @@
 """Environment steps per second: the ports against gymnasium, gymnax and a bare jnp loop.
 
-    python benchmarks/envs.py [--repeats 5] [--batch-sizes 1,64,1024,4096]
+    python benchmarks/envs.py [--repeats 5] [--batch-sizes 1,64,1024,4096] [--json FILE]
 
 Every JAX contender runs random actions under ``jax.lax.scan`` with auto-reset on and
 consumes every output it produces (rewards and observations summed into the result, so
@@ -17,6 +17,9 @@ medians reported; compile time is reported apart. Contenders:
 - ``gymnax``: gymnax's port (optional ``bench`` extra), vmapped, its own auto-reset.
 - ``gym``: gymnasium's own loop, one env; ``gym-vec``: gymnasium's numpy-vectorised env
   where it has one (CartPole only; Pendulum has no vector entry point).
+
+``--json FILE`` also writes every repeat's figures with the command, commit, versions,
+device and date.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
+from benchmarks.provenance import provenance, write_json
 from envs import cartpole, deps, pendulum
 
 gymnax = None  # the reference, loaded by main (the ``bench`` extra) unless --no-gymnax
@@ -188,6 +192,7 @@ def main(argv=None):
     ap.add_argument("--envs", default="Pendulum-v1,CartPole-v1")
     ap.add_argument("--no-gymnax", dest="gymnax", action="store_false",
                     help="leave out the gymnax column (which needs the bench extra)")
+    ap.add_argument("--json", help="also write every repeat's figures here")
     args = ap.parse_args(argv)
     if args.gymnax:
         try:
@@ -203,9 +208,10 @@ def main(argv=None):
     )
     ratio = lambda a, b: "—" if b is None else f"{a / b:.2f}"  # noqa: E731
     fmt = lambda v: "—" if v is None else (f"{v / 1e6:.2f}M" if v >= 1e5 else f"{v / 1e3:.0f}k")  # noqa: E731
-    rows = []
+    rows, record = [], []
     for name in args.envs.split(","):
-        single = statistics.median(gym_single(name, 20_000) for _ in range(3))
+        singles = [gym_single(name, 20_000) for _ in range(3)]
+        single = statistics.median(singles)
         for batch in batches:
             steps = 20_000 if batch == 1 else max(500, 2_000_000 // batch)
             makers = {"jaxirl": make_ours}
@@ -222,12 +228,15 @@ def main(argv=None):
                 for k in makers:
                     times[k].append(timed(exes[k], r + 1))
             sps = {k: steps * batch / statistics.median(v) for k, v in times.items()}
-            vec = None
+            vec, vecs = None, None
             if name == "CartPole-v1" and batch > 1:
-                vec = statistics.median(
-                    gym_vector(name, batch, max(50, 200_000 // batch)) for _ in range(3)
-                )
+                vecs = [gym_vector(name, batch, max(50, 200_000 // batch))
+                        for _ in range(3)]
+                vec = statistics.median(vecs)
             rows.append((name, batch, sps, comp, single, vec))
+            record.append({"env": name, "batch": batch, "steps": steps,
+                           "seconds": times, "compile_s": comp,
+                           "gym_steps_per_s": singles, "gym_vec_steps_per_s": vecs})
             ours = sps["jaxirl"]
             gx = sps.get("gymnax")
             print(
@@ -253,6 +262,12 @@ def main(argv=None):
             f"{ours / single:.0f} | {fmt(vec)} | "
             f"{'—' if vec is None else f'{ours / vec:.2f}'} |"
         )
+    if args.json:
+        # seconds: each contender's warm call of ``steps`` x ``batch`` steps, a repeat
+        write_json(args.json, {"benchmark": "envs", "repeats": args.repeats,
+                               "gymnax": getattr(gymnax, "__version__", None),
+                               "results": record,
+                               **provenance("benchmarks/envs.py", argv)})
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@ seals/CartPole-v0, timed, in a virtual environment of its own.
 
     python benchmarks/imitation_reference.py [--venv ~/.cache/jaxirl/imitation-venv]
         [--demos PATH] [--methods gail,airl] [--gail-steps 200000]
-        [--airl-steps 100000] [--episodes 100] [--json out.json]
+        [--airl-steps 100000] [--episodes 100] [--json FILE]
 
 imitation (with PyTorch, stable-baselines3 and seals) is never a dependency of jaxirl:
 the first run creates ``--venv`` (``python -m venv``) and pip-installs
@@ -25,7 +25,9 @@ the cached seals/CartPole-v0 expert's 10 x 500-step episodes of seed 0, made by
 ``python -m jaxirl.experts --env seals/CartPole-v0`` or any ``jaxirl.train`` run on
 it), so both libraries imitate the same episodes. The learner is evaluated as the
 tutorials do (``evaluate_policy``, ``--episodes`` episodes, stochastic actions) and,
-for comparison with jaxirl's evaluation, greedily in a fresh seals env.
+for comparison with jaxirl's evaluation, greedily in a fresh seals env. ``--json FILE``
+also writes each method's figures with the command, commit, versions, device and date
+(of the process that runs jaxirl; the rows carry imitation's and torch's versions).
 """
 
 from __future__ import annotations
@@ -35,8 +37,11 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 import venv as venv_lib
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PACKAGES = ["imitation==1.0.1", "seals"]
 SEED = 42
@@ -237,7 +242,24 @@ def main(argv=None) -> int:
         return 2
     cmd = [py, os.path.abspath(__file__), "--inner", *(argv or sys.argv[1:]),
            "--demos", args.demos]  # the venv has no jaxirl to find the default
-    return subprocess.run(cmd).returncode
+    if not args.json:
+        return subprocess.run(cmd, check=False).returncode
+    with tempfile.TemporaryDirectory() as tmp:  # the inner run's rows, then the record
+        rows = os.path.join(tmp, "rows.json")
+        rc = subprocess.run([*cmd, "--json", rows], check=False).returncode
+        if rc != 0:
+            return rc
+        with open(rows) as f:
+            results = json.load(f)
+    sys.path.insert(0, ROOT)
+    from benchmarks.provenance import provenance, write_json
+
+    write_json(args.json, {
+        "benchmark": "imitation_reference", "env": "seals/CartPole-v0",
+        "demos": os.path.basename(args.demos), "episodes": args.episodes, "seed": SEED,
+        "results": results,
+        **provenance("benchmarks/imitation_reference.py", argv)})
+    return 0
 
 
 if __name__ == "__main__":

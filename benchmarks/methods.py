@@ -2,7 +2,7 @@
 
     python benchmarks/methods.py [--envs seals/CartPole-v0,Pendulum-v1] [--seeds 3]
                                  [--methods rbf,poly,gail,airl,bc] [--episodes 100]
-                                 [--json results.json]
+                                 [--json FILE]
 
 Each (environment, method, seed) is one ``python -m jaxirl.train --method M --seed S``
 run, in this process (``jaxirl.runs.run``, a temporary run directory, the controls
@@ -16,12 +16,13 @@ uniform random actions. The table gives, per method, the mean ± std over seeds 
 raw and normalised returns, the worst seed's normalised return, and the wall time
 (all seeds together, and per seed; the first seed pays the compilations, the
 persistent compilation cache is off so every run of the benchmark compiles alike).
+``--json FILE`` also writes every seed's figures with the command, commit, versions,
+device and date.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -34,6 +35,7 @@ os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.provenance import provenance, write_json
 from jaxirl import methods, runs, scoring  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
 
@@ -50,7 +52,8 @@ def run_one(env: str, method: str, seed: int, episodes: int, root: str) -> dict:
     key = row["scored_policy"]
     score = r[key]["mean"]
     rand, expert = r["random_policy"]["mean"], r["expert"]["mean"]
-    return {"env": env, "method": method, "seed": seed, "score": score,
+    return {"env": env, "method": method, "seed": seed, "scored_policy": key,
+            "score": score,
             "expert": expert, "random": rand,
             "normalised": scoring.normalised(score, rand, expert), "wall_s": wall,
             "epochs": cfg.epochs, "ppo_updates": cfg.ppo_updates,
@@ -119,8 +122,9 @@ def main(argv=None) -> int:
     print()
     print(table(results))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+        write_json(args.json, {"benchmark": "methods", "episodes": args.episodes,
+                               "results": results,
+                               **provenance("benchmarks/methods.py", argv)})
     return 0
 
 

@@ -1,6 +1,7 @@
 """PPO wall-clock benchmark: jaxirl.ppo (default configs) against SB3 / rl-zoo.
 
     python benchmarks/ppo.py [--repeats 3] [--envs CartPole-v1,Pendulum-v1] [--seed 0]
+                             [--json FILE]
 
 For each environment and repeat (interleaved: env A, env B, env A, ...), one full
 expert run of ``ppo.default_config(env)``: compile time (``lower().compile()`` after
@@ -14,6 +15,8 @@ Medians over repeats. Targets: CartPole-v1 500, Pendulum-v1 -150.
 Where ``stable_baselines3`` is importable, the same for SB3 PPO with rl-zoo's tuned
 hyperparameters (1e5 steps, gymnasium envs, CPU) side by side, with ratios; otherwise a
 line says so and quotes reference figures measured on this kind of machine.
+``--json FILE`` also writes every repeat's figures (a repeat is a seed) with the
+command, commit, versions, device and date.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 import jax
 import numpy as np
 
+from benchmarks.provenance import provenance, write_json
 from envs import gymnasium_adapter
 from jaxirl import ppo
 from jaxirl.evaluation import as_numpy_policy
@@ -143,12 +147,26 @@ def _fmt(x: float, nd: int = 1) -> str:
     return "n/a" if not np.isfinite(x) else f"{x:.{nd}f}"
 
 
+def _write(args, argv, rows: dict[str, list[dict]], sb3: dict[str, list[dict]]) -> None:
+    """Every repeat's figures (non-finite ones, a target never reached, as null)."""
+    if args.json:
+        write_json(args.json, {
+            "benchmark": "ppo", "window": args.window, "eval_episodes": 100,
+            "results": [{"env": n, "target": TARGETS[n],
+                         "runs": [{"seed": args.seed + r, **x} for r, x in enumerate(rs)],
+                         "sb3": [{"seed": args.seed + r, **x}
+                                 for r, x in enumerate(sb3.get(n, []))]}
+                        for n, rs in rows.items()],
+            "sb3_steps": SB3_STEPS, **provenance("benchmarks/ppo.py", argv)})
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--envs", default="CartPole-v1,Pendulum-v1")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--window", type=int, default=5, help="updates in the running mean")
+    p.add_argument("--json", help="also write every repeat's figures here")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.envs.split(",") if n.strip()]
     for n in names:
@@ -215,22 +233,25 @@ def main(argv: list[str] | None = None) -> int:
                     f"expert run here ({jt:.1f} s, compile included) vs SB3's 1e5 "
                     f"steps: {SB3_REFERENCE[n] / jt:.1f}x faster"
                 )
+        _write(args, argv, rows, {})
         return 0
     print(
         "| env | SB3 train s (1e5 steps) | SB3 steps/s | SB3 return (20 ep) "
         "| jaxirl compile+train s | ratio SB3 / jaxirl wall | steps/s ratio |"
     )
     print("|---|---|---|---|---|---|---|")
+    sb3: dict[str, list[dict]] = {}
     for n in names:
         if n not in SB3_REFERENCE:
             continue
-        sb = [run_sb3(n, args.seed + r) for r in range(args.repeats)]
+        sb = sb3[n] = [run_sb3(n, args.seed + r) for r in range(args.repeats)]
         st, ss = _med(sb, "train"), _med(sb, "sps")
         jt, js = _med(rows[n], "total"), _med(rows[n], "sps")
         print(
             f"| {n} | {st:.1f} | {ss:,.0f} | {_med(sb, 'eval'):.1f} | {jt:.1f} "
             f"| {st / jt:.1f}x | {js / ss:.0f}x |"
         )
+    _write(args, argv, rows, sb3)
     return 0
 
 

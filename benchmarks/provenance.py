@@ -1,17 +1,22 @@
 """What a benchmark's results file records beside its figures: the command, the commit,
-the versions, the device and the date."""
+the versions, the device and the date; and the file's atomic write."""
 
 from __future__ import annotations
 
 import datetime
+import json
+import math
 import os
 import platform
 import subprocess
 import sys
+import tempfile
 
 
 def provenance(script: str, argv: list[str] | None) -> dict:
-    """``{"command", "commit", "versions", "device", "date"}`` of this process."""
+    """``{"command", "commit", "versions", "device", "date"}`` of this process; the
+    device is the CPU, and JAX's accelerators where its default backend is not the
+    CPU."""
     import jax
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -22,16 +27,45 @@ def provenance(script: str, argv: list[str] | None) -> dict:
                              *(argv if argv is not None else sys.argv[1:])]),
         "commit": commit,
         "versions": {"python": platform.python_version(), "jax": jax.__version__},
-        "device": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+        "device": _device(jax),
         "date": datetime.date.today().isoformat(),
     }
 
 
-def write_json(path: str, record: dict) -> None:
-    """``record`` to ``path`` (a temporary file, then renamed)."""
-    import json
+def _device(jax) -> str:
+    cpu = f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs"
+    devices = jax.devices()
+    if devices[0].platform == "cpu":
+        return cpu
+    return f"{cpu}; {len(devices)} x {devices[0].device_kind}"
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path + ".tmp", "w") as f:
-        json.dump(record, f, indent=1)
-    os.replace(path + ".tmp", path)
+
+def plain(x):
+    """``x`` as JSON holds it: numpy scalars and arrays as Python numbers and lists,
+    tuples as lists, NaN and infinities (which JSON has no word for) as ``None``."""
+    if isinstance(x, dict):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v) for v in x]
+    if hasattr(x, "tolist"):  # numpy scalar or array
+        return plain(x.tolist())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_json(path: str, record: dict) -> None:
+    """``record`` (through ``plain``) to ``path``: a temporary file beside it, then
+    renamed, so a reader never sees half a file."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=os.path.basename(path) + ".",
+                               suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(plain(record), f, indent=1, allow_nan=False)
+        os.chmod(tmp, 0o644)  # mkstemp's is 0600
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise

@@ -6,7 +6,10 @@ Each (environment, seed) is one default run of the CLI (its own directory under
 ``--out``); the table gives the mean ± std over seeds of each policy's mean true return
 (100 gymnasium episodes each), normalised returns, the reward agreement and the wall
 time, Markdown on
-stdout and in ``<out>/results.md``.
+stdout and in ``<out>/results.md``. Options this script does not know go to every
+``jaxirl.train`` run. ``--json FILE`` also writes every seed's figures the table shows
+(``benchmarks/render.py`` renders the docs from that file): runs found under ``--out``
+are reused, and the file records this checkout's commit, so they should be runs of it.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noq
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
+from benchmarks.provenance import provenance, write_json
 from jaxirl import train  # noqa: E402
 
 POLICIES = [
@@ -67,13 +71,28 @@ def table(rows_by_env: dict[str, list[dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def seed_record(seed: int, row: dict) -> dict:
+    """The figures of seed ``seed``'s ``table_row.json`` that the table shows: each
+    policy's mean return and normalised return, K, the reward's agreement, the wall
+    time."""
+    return {
+        "seed": seed, "k": row.get("k"),
+        "returns": {p: r.get("mean") for p, r in row["returns"].items()},
+        "normalised": dict(row.get("normalised", {})),
+        **{key: row.get(key) for key in ("corr_expert", "corr_grid", "epic")},
+        "wall_s": row.get("timings_s", {}).get("total_s"),
+    }
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="CartPole-v1,seals/CartPole-v0,Pendulum-v1")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--out", default="runs/results")
+    p.add_argument("--json", help="also write every seed's figures here")
     args, extra = p.parse_known_args(argv)
     rows: dict[str, list[dict]] = {}
+    records: dict[str, list[dict]] = {}  # the same, as --json writes them
     for env in args.envs.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
             out = os.path.join(args.out, f"{envs.get_spec(env).slug}-s{seed}")
@@ -85,11 +104,16 @@ def main(argv=None) -> int:
                     return rc
             with open(row_path) as f:
                 rows.setdefault(env, []).append(json.load(f))
+            records.setdefault(env, []).append(seed_record(seed, rows[env][-1]))
     md = table(rows)
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "results.md"), "w") as f:
         f.write(md)
     print(md)
+    if args.json:
+        write_json(args.json, {"benchmark": "results", "rows": records,
+                               "cli_args": extra,
+                               **provenance("benchmarks/results.py", argv)})
     return 0
 
 

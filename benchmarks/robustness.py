@@ -2,7 +2,8 @@
 
     python benchmarks/robustness.py [--envs seals/CartPole-v0,Pendulum-v1]
         [--sources ppo,scripted,noisy-actions,sensor-noise,few-1,few-3]
-        [--seeds 0,1,2,3,4] [--out runs/robustness] [extra jaxirl.train options]
+        [--seeds 0,1,2,3,4] [--out runs/robustness] [--json FILE]
+        [extra jaxirl.train options]
 
 Per environment, one demonstrations file per source (``jaxirl.experts``, demonstrator
 seed 0), then one default ``python -m jaxirl.train --demos FILE --seed S`` per seed
@@ -20,7 +21,9 @@ The table (Markdown on stdout and in ``<out>/robustness.md``) gives, per environ
 source, the demonstrator's return, the fresh policy's return on the learned reward
 (mean ± std and the worst seed; 100 gymnasium episodes each), as a share of the
 demonstrator's and of the clean PPO expert's return, its normalised return, and the
-constant / random controls and the polynomial baseline beside it.
+constant / random controls and the polynomial baseline beside it. ``--json FILE`` also
+writes every seed's figures (``benchmarks.results.seed_record``) with the command,
+commit, versions, device and date.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noq
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
+from benchmarks.provenance import provenance, write_json
+from benchmarks.results import seed_record
 from jaxirl import demos as demos_lib  # noqa: E402
 from jaxirl import experts, train  # noqa: E402
 
@@ -93,18 +98,20 @@ def main(argv=None) -> int:
                    "few-1,few-3")
     p.add_argument("--seeds", default="0,1,2,3,4")
     p.add_argument("--out", default="runs/robustness")
+    p.add_argument("--json", help="also write every seed's figures here")
     args, extra = p.parse_known_args(argv)
     unknown = set(args.sources.split(",")) - set(SOURCES)
     if unknown:
         p.error(f"unknown sources {sorted(unknown)}; known: {', '.join(SOURCES)}")
     results = {}
+    seeds = [int(s) for s in args.seeds.split(",")]
     for env in args.envs.split(","):
         clean = demos_lib.load_demos(demos_file(args.out, env, "ppo"), env_name=env)
         for source in args.sources.split(","):
             path = demos_file(args.out, env, source)
             demos = demos_lib.load_demos(path, env_name=env)
             rows = []
-            for seed in (int(s) for s in args.seeds.split(",")):
+            for seed in seeds:
                 out = os.path.join(args.out, f"{envs.get_spec(env).slug}-{source}-s{seed}")
                 row_path = os.path.join(out, "table_row.json")
                 if not os.path.exists(row_path):
@@ -121,6 +128,14 @@ def main(argv=None) -> int:
     with open(os.path.join(args.out, "robustness.md"), "w") as f:
         f.write(md)
     print(md)
+    if args.json:
+        record = [{"env": env, "source": source, "demonstrator_return": demo_ret,
+                   "clean_expert_return": clean_ret,
+                   "seeds": [seed_record(s, r) for s, r in zip(seeds, rows)]}
+                  for (env, source), (demo_ret, clean_ret, rows) in results.items()]
+        write_json(args.json, {"benchmark": "robustness", "results": record,
+                               "cli_args": extra,
+                               **provenance("benchmarks/robustness.py", argv)})
     return 0
 
 

@@ -2,6 +2,7 @@
 
     python benchmarks/sweep.py [--env CartPole-v1] [--ns 1,4,20,60] [--repeats 3]
                                [--epochs 2] [--ppo-updates 4] [--chunk 20]
+                               [--json FILE]
 
 For each N, side by side in this one process and interleaved over repeats (N=1 loop,
 N=1 sweep, N=4 loop, ...), the same configurations (width method x K in {2, 3} x seed)
@@ -26,7 +27,8 @@ outputs + temporaries, ``Compiled.memory_analysis()``), i.e. the peak one call n
 and the process's peak RSS at the end. Medians over repeats; "loop / this" = loop wall
 over this path's wall (above 1: faster than the loop). The IRL budget per configuration
 is small (``--epochs`` x ``--ppo-updates``): the benchmark measures the machinery's
-scaling, not the learning.
+scaling, not the learning. ``--json FILE`` also writes every repeat's figures with the
+command, commit, versions, device and date.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
+from benchmarks.provenance import provenance, write_json
 from jaxirl import pipeline, widths  # noqa: E402
 from jaxirl.families import RBF  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
@@ -158,6 +161,7 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--ppo-updates", type=int, default=4)
     p.add_argument("--chunk", type=int, default=20)
+    p.add_argument("--json", help="also write every repeat's figures here")
     args = p.parse_args(argv)
     rc = RunConfig(env=args.env, epochs=args.epochs, ppo_updates=args.ppo_updates,
                    out="unused").resolved()
@@ -205,6 +209,16 @@ def main(argv=None) -> int:
                   f"{m['wall']:.2f} | {loop / m['wall']:.2f}x | {m['wall'] / n:.3f} | {mib} |")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\nprocess peak RSS {rss:.0f} MiB")
+    if args.json:
+        write_json(args.json, {
+            "benchmark": "sweep", "env": args.env, "epochs": args.epochs,
+            "ppo_updates": args.ppo_updates, "chunk": args.chunk,
+            "repeats": args.repeats, "labels": labels,
+            # every repeat: wall, compile and run s, compiled step programs, XLA MiB
+            # (measured on the first repeat only)
+            "results": [{"n": n, "path": kind, "repeats": v}
+                        for (n, kind), v in res.items()],
+            "peak_rss_mib": rss, **provenance("benchmarks/sweep.py", argv)})
     return 0
 
 

@@ -26,7 +26,7 @@ Nothing else in ``envs`` or ``jaxirl`` changes the process's state on import.
 
 The deadlock:
 
-With jaxlib 0.10 on this 2-core CPU, some vmapped programs compile and then never
+With jaxlib 0.10 on a 2-core CPU, some vmapped programs compile and then never
 finish: every XLA worker parks on a futex. We saw it with 2-4 seeds of CartPole PPO,
 where gdb put both pool threads inside jaxlib's batched QR kernel (flax's orthogonal
 initialiser under vmap; ``jaxirl.ppo.orthogonal`` now avoids QR). Turning off XLA:CPU's

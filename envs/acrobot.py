@@ -269,7 +269,7 @@ SPEC = EnvSpec(
     phys_to_obs=_phys_to_obs,
     obs_to_phys=_obs_to_phys,
     defaults=Defaults(
-        # 16 envs x 128 steps x 250 updates (5.1e5 steps, ~12 s on the 2-core CPU), 4
+        # 16 envs x 128 steps x 250 updates (5.1e5 steps, seconds on a CPU), 4
         # epochs of 4 minibatches, lr 2.5e-3 annealed, entropy 0.01, gamma 0.99, raw
         # observations: greedy return in gymnasium (100 episodes, seeds 100000+) -81.3
         # (seed 0) and -80.4 (seed 1); with normalize_obs=True -83.4 (seed 0), no

@@ -4,9 +4,9 @@ There is no gymnasium original: the expert, the demonstrations and every evaluat
 in the JAX environment itself, and the true reward is the environment's own. A spec is
 made the first time its name is asked for (``envs.get_spec``) and registered then.
 
-The default backend is ``spring``: on the 2-core CPU it steps these environments 2-3x
-faster than ``positional`` and ``generalized`` and its PPO experts train fastest
-(``benchmarks/brax_backends.py``; the figures are in the README). ``inverted_pendulum``
+The default backend is ``spring``: on a CPU it steps these environments faster than
+``positional`` and ``generalized`` and its PPO experts train fastest
+(``benchmarks/brax_backends.py``; the figures are in CHANGELOG.md). ``inverted_pendulum``
 defaults to ``positional`` (``default_backend``): with spring's physics, PPO's
 balancing policies swing the cart along the slider in growing swings and fall after
 600-900 steps on about half of the seeds; with positional's, every seed balances for
@@ -57,6 +57,7 @@ TIME_LIMIT = 1000
 
 
 def is_brax_name(name: object) -> bool:
+    """Whether ``name`` is a ``brax/<name>[@<backend>]`` environment name."""
     return isinstance(name, str) and name.startswith(PREFIX)
 
 

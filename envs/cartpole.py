@@ -191,7 +191,7 @@ SPEC = EnvSpec(
     make=CartPole,
     transition_reward=constant_reward,
     state_reward=constant_reward,
-    # The report's settings (METHOD.md section 5).
+    # The report's settings (its section 5).
     defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
         demo_episodes=10, demo_steps=200, k_candidates=(2, 3), bandit_trials=5,
         epochs=5, ppo_updates=60, scale_floor=1.0,

@@ -180,7 +180,7 @@ SPEC = EnvSpec(
             num_minibatches=8, gamma=0.97, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01,
             lr=1e-3, anneal_lr=True, normalize_obs=True, reward_scale=0.1,
         ),
-        # The report's settings (METHOD.md section 5).
+        # The report's settings (its section 5).
         irl=IRLDefaults(
             demo_episodes=200, demo_steps=200, k_candidates=(2, 3, 4, 5),
             bandit_trials=20, epochs=15, ppo_updates=10,

@@ -116,6 +116,7 @@ def name(dim: int, relevant: int) -> str:
 
 
 def is_reach_name(env) -> bool:
+    """Whether ``env`` is a ``reach/d<d>[-r<r>]`` environment name."""
     return isinstance(env, str) and env.startswith(PREFIX)
 
 

@@ -1,6 +1,6 @@
 """jaxirl: JAX-native inverse reinforcement learning with adaptive RBF rewards.
 
-The public API (see README.md):
+The public API (the documentation's API reference):
 
 - K and the initial reward (host side, scikit-learn): ``select_k``, ``init_rbf``,
   ``init_rbf_info``, ``init_poly``, ``WIDTH_METHODS``.

@@ -1,4 +1,4 @@
-"""UCB1 choice of the number of RBF centres K (METHOD.md section 2). Host side.
+"""UCB1 choice of the number of RBF centres K (docs/method.md, "Choosing K"). Host side.
 
 Arms are candidate K values. Pulling arm K is a fresh random draw: a bootstrap
 subsample (with replacement, size ``min(n, subsample)``) of the standardised

@@ -57,6 +57,8 @@ class BCHparams(NamedTuple):
 
 def make_bc_hparams(lr: float = 1e-3, ent_weight: float = 1e-3,
                     l2_weight: float = 0.0) -> BCHparams:
+    """``BCHparams`` as float32 scalars (Adam's ``lr``, the entropy bonus's and the L2
+    term's weights)."""
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     return BCHparams(f(lr), f(ent_weight), f(l2_weight))
 
@@ -98,6 +100,15 @@ def expert_obs_stats(obs: jax.Array) -> ppo.RunningStats:
 
 
 class BC(NamedTuple):
+    """BC's pure functions, as ``make_bc`` builds them.
+
+    Attributes:
+      init: ``(key, expert, hparams) -> BCState``.
+      step: ``(state, expert) -> (state, metrics)``, one epoch (jittable, vmappable).
+      cfg: the harness's static configuration (the policy network's PPO settings).
+      bc: the BC settings.
+    """
+
     init: Callable[[PRNGKey, ExpertData, BCHparams], BCState]
     step: Callable[[BCState, ExpertData], tuple[BCState, dict]]
     cfg: StaticConfig

@@ -14,7 +14,7 @@ import dataclasses
 import envs
 from jaxirl.errors import UserError
 from jaxirl.geometry import GEOMETRIES
-from jaxirl.run_config import DEFAULT_ENV, RunConfig
+from jaxirl.run_config import DEFAULT_ENV, RunConfig, unused_dir
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,8 +23,10 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}; "
       "brax's as brax/<name>[@backend]; reach/d<d>[-r<r>], a goal in d dimensions "
       "(r of them relevant, see envs/reach.py)")
-    a("--demos", help="demonstrations file (.npz, see jaxirl.demos); default: a cached "
-      "expert's, made on first use")
+    a("--demos", help="demonstrations: an .npz file (see jaxirl.demos) or a local "
+      "Minari dataset, its directory or its id under $MINARI_DATASETS_PATH (default "
+      "~/.minari/datasets; never downloaded; needs jaxirl[minari]); default: a "
+      "cached expert's, made on first use")
     a("--demonstrator", default="ppo", choices=("ppo", "scripted"),
       help="who makes the cached demonstrations (without --demos): a PPO expert or "
       "the environment's scripted controller")
@@ -58,7 +60,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       "rollout (the policy's feature expectations)")
     a("--lr", type=float, default=1.0,
       help="step size of the reward weights (the report's 0.01 leaves the reward too "
-      "weak for PPO: see README)")
+      "weak for PPO: see the docs, method page)")
     a("--lr-decay", type=float, default=1.0, help="per-epoch decay of --lr")
     a("--l2", type=float, default=0.0, help="L2 penalty on the reward weights")
     a("--width-lr", type=float, default=0.05, help="Adam step of the learned log widths")
@@ -101,6 +103,9 @@ def run_config(args: argparse.Namespace, **fields) -> RunConfig:
     kw["k_candidates"] = ints(args.k_candidates, "--k-candidates")
     kw.update(fields)
     try:
-        return RunConfig(**kw).resolved()
+        cfg = RunConfig(**kw).resolved()
     except ValueError as e:  # an unknown environment
         raise UserError(str(e)) from None
+    if kw.get("out") is None:  # the default directory: a repeat gets a new one
+        cfg = dataclasses.replace(cfg, out=unused_dir(cfg.out))
+    return cfg

@@ -106,4 +106,5 @@ def make_hparams(
 
 
 def hparams_to_dict(hp: Hparams) -> dict[str, float]:
+    """``hp``'s fields as plain floats (for JSON)."""
     return {k: float(v) for k, v in hp._asdict().items()}

@@ -24,6 +24,11 @@ termination or truncation and has none before its last step.
 field. ``save_demos`` validates too and writes atomically (a temporary file in the same
 directory, then ``os.replace``). The checks (``validate``), the field list, the format
 version and ``DemosError`` live in ``jaxirl.demos_validation`` and are re-exported here.
+
+A local Minari dataset holds the same fields per episode; ``jaxirl.demos_minari``
+reads and writes one, and ``load`` (what ``--demos`` calls) picks the reader: an
+``.npz`` file, else a Minari dataset. Both readers end in ``from_arrays``, so a dataset
+is checked exactly as a file is.
 """
 
 from __future__ import annotations
@@ -32,12 +37,11 @@ import io
 import json
 import os
 import zipfile
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 from jaxirl.checkpoint import atomic_write_bytes
-from jaxirl.types import Demonstrations
 from jaxirl.demos_validation import (
     ARRAY_FIELDS,
     FORMAT_VERSION,
@@ -47,6 +51,7 @@ from jaxirl.demos_validation import (
     episode_starts_for,
     validate,
 )
+from jaxirl.types import Demonstrations
 
 # What a file holds: the array fields and the JSON metadata string.
 _FILE_FIELDS = (*ARRAY_FIELDS, "metadata")
@@ -287,65 +292,72 @@ def load_demos(path: str | os.PathLike, env_name: str | None = None) -> Demonstr
     with _open_npz(path) as npz:
         arrays = _read_fields(npz, path)
     meta = _parse_metadata(arrays.pop("metadata"), path)
-    for field, a in arrays.items():
-        check_dtype(path, field, a)
+    return from_arrays(arrays, meta, path, env_name)
+
+
+def from_arrays(
+    arrays: dict[str, np.ndarray], meta: dict, source: str, env_name=None
+) -> Demonstrations:
+    """``Demonstrations`` of the array fields as read from disk, validated.
+
+    The one path every reader (``load_demos``, ``jaxirl.demos_minari``) ends in: each
+    field's dtype kind is checked before any cast (integer observations or float flags
+    are refused, not converted), then observations become float32 and the episode
+    table int64, then ``validate``.
+
+    Args:
+      arrays: every field of ``ARRAY_FIELDS``.
+      meta: the metadata dict.
+      source: what to call the data in messages (the file or dataset).
+      env_name: as ``validate``'s.
+
+    Raises:
+      DemosError: as ``validate``.
+    """
+    arrays = dict(arrays)
+    for field in ARRAY_FIELDS:
+        check_dtype(source, field, arrays[field])
     arrays["observations"] = arrays["observations"].astype(np.float32, copy=False)
     arrays["episode_starts"] = arrays["episode_starts"].astype(np.int64, copy=False)
     arrays["episode_lengths"] = arrays["episode_lengths"].astype(np.int64, copy=False)
     demos = Demonstrations(metadata=meta, **arrays)
-    return validate(demos, path, env_name)
+    return validate(demos, source, env_name)
 
 
-class _Episodes(NamedTuple):
-    """Ragged episodes as ``from_episodes`` reads them (``load_minari``'s)."""
-
-    observations: list
-    actions: list
-    rewards: list
-    terminations: list
-    truncations: list
+def is_npz_source(source: str | os.PathLike) -> bool:
+    """Whether ``load`` reads ``source`` as an ``.npz`` file: an existing file, or a
+    name ending in ``.npz`` (so a missing one is reported as a missing file)."""
+    source = os.fspath(source)
+    return os.path.isfile(source) or source.lower().endswith(".npz")
 
 
-def load_minari(dataset_id: str) -> Demonstrations:
-    """Converts a Minari dataset (needs the optional ``minari`` package).
+def load(source: str | os.PathLike, env_name=None) -> Demonstrations:
+    """What ``--demos`` names: an ``.npz`` file or a local Minari dataset.
 
     Args:
-      dataset_id: a locally available Minari dataset id (Minari's own download
-        rules apply; this function does not fetch anything itself).
+      source: an ``.npz`` file (``is_npz_source``: read by ``load_demos``); else a
+        Minari dataset, a directory or a dataset id under ``$MINARI_DATASETS_PATH``
+        (``jaxirl.demos_minari.load_minari``; never downloaded).
+      env_name: when given, the data must have been recorded in that environment.
 
-    Returns:
-      ``Demonstrations`` whose metadata names the dataset and its environment id.
+    Raises:
+      DemosError: one line, as ``load_demos`` / ``load_minari``.
     """
-    try:
-        import minari
-    except ImportError as err:
-        raise DemosError(
-            "load_minari needs the optional 'minari' package (pip install minari)"
-        ) from err
-    try:
-        dataset = minari.load_dataset(dataset_id)
-    except Exception as err:  # minari raises several types for unknown ids
-        raise DemosError(f"minari dataset {dataset_id!r}: cannot load: {err}") from err
-    obs, act, rew, term, trunc = [], [], [], [], []
-    for ep in dataset.iterate_episodes():
-        o = np.asarray(ep.observations)
-        if o.dtype == object or o.ndim != 2:
-            raise DemosError(
-                f"minari dataset {dataset_id!r}: field 'observations' must be a flat "
-                f"[T + 1, d] array per episode, got {o.shape} {o.dtype}"
-            )
-        obs.append(o)
-        act.append(np.asarray(ep.actions))
-        rew.append(np.asarray(ep.rewards))
-        term.append(np.asarray(ep.terminations, bool))
-        trunc.append(np.asarray(ep.truncations, bool))
-    env_id = None
-    spec = getattr(dataset, "spec", None)
-    env_spec = getattr(spec, "env_spec", None)
-    if env_spec is not None:
-        env_id = getattr(env_spec, "id", None)
-    meta = {"environment": env_id or dataset_id, "minari_dataset": dataset_id}
-    return from_episodes(_Episodes(obs, act, rew, term, trunc), meta)
+    if is_npz_source(source):
+        return load_demos(source, env_name)
+    return load_minari(source, env_name)
+
+
+def load_minari(source: str | os.PathLike, env_name=None) -> Demonstrations:
+    """Reads a local Minari dataset (needs the optional ``minari`` package).
+
+    ``jaxirl.demos_minari.load_minari``, here beside the ``.npz`` reader: ``source``
+    is a dataset directory or an id under ``$MINARI_DATASETS_PATH``; nothing is ever
+    downloaded. Validated as a file is (``from_arrays``).
+    """
+    from jaxirl import demos_minari  # it imports this module
+
+    return demos_minari.load_minari(source, env_name)
 
 
 __all__ = [
@@ -354,7 +366,10 @@ __all__ = [
     "Demonstrations",
     "DemosError",
     "expert_states",
+    "from_arrays",
     "from_episodes",
+    "is_npz_source",
+    "load",
     "load_demos",
     "load_minari",
     "save_demos",

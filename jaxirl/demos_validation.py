@@ -24,6 +24,7 @@ __all__ = [
     "REQUIRED_METADATA",
     "DemosError",
     "check_dtype",
+    "env_sizes",
     "episode_starts_for",
     "validate",
 ]
@@ -184,8 +185,9 @@ def _check_metadata(meta: object, source: str) -> None:
         )
 
 
-def _env_sizes(env_name: str) -> tuple[int, bool, int]:
-    """``(observation_size, discrete_actions, action_size)`` of a registered env."""
+def env_sizes(env_name) -> tuple[int, bool, int]:
+    """``(observation_size, discrete_actions, action_size)`` of a registered env (a
+    name, spec or Env)."""
     try:
         spec = get_spec(env_name)
     except ValueError as err:
@@ -209,7 +211,7 @@ def _check_environment(demos: Demonstrations, source: str, env_name) -> None:
             f"{source}: field 'metadata': recorded for environment "
             f"{meta['environment']!r}, expected {env_name!r}"
         )
-    obs_size, discrete, action_size = _env_sizes(spec_or_name)
+    obs_size, discrete, action_size = env_sizes(spec_or_name)
     if obs.shape[1] != obs_size:
         raise DemosError(
             f"{source}: field 'observations' has state dimension {obs.shape[1]}, "

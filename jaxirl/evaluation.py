@@ -154,6 +154,7 @@ def _random_transitions(env, num_envs: int, num_steps: int, seed: int):
 
 
 def summarise_returns(returns: np.ndarray) -> dict[str, float]:
+    """``{"mean", "std"}`` of episode returns ``[E]`` (the population std)."""
     return {"mean": float(np.mean(returns)), "std": float(np.std(returns))}
 
 

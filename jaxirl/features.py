@@ -117,8 +117,8 @@ def forward_substitution(lower: jax.Array, b: jax.Array) -> jax.Array:
     Written out row by row (d is the small state dimension) instead of
     ``jax.scipy.linalg.solve_triangular``: batched over thousands of states that lowers
     to XLA:CPU's batched triangular-solve kernel, and an IRL epoch over 40,000 expert
-    states hung inside a computation using it on this 2-core machine, as the batched
-    QR kernel did (see ``envs/_process.py``).
+    states hung inside a computation using it on a 2-core CPU, as the batched QR
+    kernel did (see ``envs/_process.py``).
     """
     d = b.shape[-1]
     ys = []

@@ -28,8 +28,7 @@ dropped (``DROPPED_STD``). If no coordinate is relevant, every ``rho_j`` is 1.
 
 The start states, not a random policy's: on a task whose state drifts without bound
 once it fails (seals' CartPole) a random policy's spread is that drift, and units that
-wide leave the pole's angle unresolved (seals/CartPole-v0, seed 0: normalised 0.15
-against 1.00 from the start states).
+wide leave the pole's angle unresolved (CHANGELOG.md has the figures).
 """
 
 from __future__ import annotations

@@ -155,6 +155,16 @@ def update_reward(
 
 
 class IRL(NamedTuple):
+    """The IRL step's pure functions, as ``make_irl`` builds them.
+
+    Attributes:
+      init: ``(key, reward_params, hparams, ppo_state=None) -> IRLState``.
+      step: ``(state, expert) -> (state, metrics)``, one epoch (jittable, vmappable).
+      cfg: the static configuration it closes over.
+      family: the reward family.
+      init_policy: ``key -> PPOState``, the initial policy ``init`` uses.
+    """
+
     init: Callable[..., IRLState]
     step: Callable[[IRLState, jax.Array], tuple[IRLState, dict]]
     cfg: StaticConfig

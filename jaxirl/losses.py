@@ -1,4 +1,4 @@
-"""The feature-matching objective of the IRL loop (METHOD.md section 4).
+"""The feature-matching objective of the IRL loop (docs/method.md, "The IRL loop").
 
 With rollouts held fixed, one objective gives Algorithm 1's weight update and the
 learned widths at once:

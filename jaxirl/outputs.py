@@ -1,6 +1,6 @@
 """What a run or a sweep leaves on disk, and the text the commands print (host side).
 
-A run directory (``python -m jaxirl.train``):
+A run directory (``python -m jaxirl.train``)::
 
     config.json       the resolved configuration
     bandit.json       the bandit's history (when K was chosen by it)
@@ -56,6 +56,7 @@ def row_reward_params(row: dict, template):
 
 
 def read_metrics(run_dir: str) -> list[dict]:
+    """The rows of ``run_dir``'s ``metrics.jsonl``, one dict an epoch ([] if none)."""
     path = os.path.join(run_dir, METRICS)
     if not os.path.exists(path):
         return []
@@ -64,6 +65,7 @@ def read_metrics(run_dir: str) -> list[dict]:
 
 
 def write_metrics(run_dir: str, history: list[dict]) -> None:
+    """``history`` as ``run_dir``'s ``metrics.jsonl``, one JSON line a row (atomic)."""
     text = "".join(json.dumps(h) + "\n" for h in history)
     atomic_write_bytes(os.path.join(run_dir, METRICS), text.encode())
 
@@ -147,6 +149,36 @@ def _head(row: dict) -> str:
     return f"{head}  (scored: {row['scored_policy']})"
 
 
+_CONTROLS = {"constant_control": "a constant reward", "random_control": "a random reward"}
+MARGIN = 0.1  # normalised: closer than this to the best control is "as well"
+
+
+def verdict(row: dict) -> str | None:
+    """One line on what the comparison shows (normalised returns): whether the scored
+    policy beats both control rewards, does as well as one, or worse; with the
+    polynomial baseline beside it where the run has one. None without controls."""
+    norm = row.get("normalised", {})
+    own = norm.get(row.get("scored_policy"))
+    controls = {label: norm[k] for k, label in _CONTROLS.items()
+                if norm.get(k) is not None}
+    if own is None or not controls:
+        return None
+    best, top = max(controls.items(), key=lambda kv: kv[1])
+    who = f"{row['label']}'s policy"
+    if own >= top + MARGIN:
+        text = (f"verdict: {who} reaches {own:.3f} of the way from random actions to "
+                "the expert, ahead of both controls ("
+                + ", ".join(f"{label} {v:.3f}" for label, v in controls.items()) + ")")
+    elif top >= own + MARGIN:
+        text = f"verdict: {who} ({own:.3f}) does worse than {best} ({top:.3f})"
+    else:
+        text = (f"verdict: {best} does as well ({top:.3f} against {own:.3f}): this "
+                "task does not tell the learned reward from it")
+    if norm.get("poly_baseline") is not None:
+        text += f"; the polynomial baseline {norm['poly_baseline']:.3f}"
+    return text
+
+
 def format_summary(row: dict) -> str:
     """The table a run of any method prints (its ``table_row.json``): every policy's
     true return, normalised, and for a learned reward its agreement with the true."""
@@ -162,6 +194,8 @@ def format_summary(row: dict) -> str:
         if k in row["returns"]:
             n = "" if norm.get(k) is None else f"{norm[k]:.3f}"
             lines.append(f"{label:<36}{fmt(row['returns'][k]):>18}{n:>12}")
+    if (v := verdict(row)) is not None:
+        lines += ["", v]
     if row.get("features") is None:  # no reward to compare with the true one
         return "\n".join(lines)
     lines += [

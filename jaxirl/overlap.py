@@ -38,6 +38,7 @@ def host_worker() -> ThreadPoolExecutor | None:
 
 
 def resolved(returns: dict[str, Any]) -> dict[str, Any]:
+    """``returns`` with every ``Future`` replaced by its result (waiting for it)."""
     return {k: v.result() if isinstance(v, Future) else v for k, v in returns.items()}
 
 

@@ -1,6 +1,6 @@
 """The IRL pipeline: from a resolved ``RunConfig`` to trained, evaluated rewards.
 
-Both commands run this, a single run being a sweep of one:
+Both commands run this, a single run being a sweep of one::
 
     data = load_data(cfg)                               # demonstrations (host)
     machine = make_machine(cfg, RBF)                    # the compiled IRL step
@@ -76,9 +76,10 @@ def demos_path(cfg) -> str:
 
 
 def load_data(cfg, log: Callable[[str], Any] = print) -> RunData:
-    """The user's demonstrations, or the cached expert's (made on first use)."""
+    """The user's demonstrations (``--demos``: an ``.npz`` file or a local Minari
+    dataset, ``demos.load``), or the cached expert's (made on first use)."""
     if cfg.demos is not None:
-        demo = demos.load_demos(cfg.demos, env_name=cfg.env)
+        demo = demos.load(cfg.demos, env_name=cfg.env)
     else:
         path = demos_path(cfg)
         if not os.path.exists(path):

@@ -16,7 +16,9 @@ from typing import Any
 import envs
 from jaxirl.methods.base import get_method
 
-DEFAULT_ENV = "CartPole-v1"
+# A fixed-horizon task where the learned reward visibly beats the controls (a constant
+# reward earns CartPole-v1's 500 too: its episodes end when the pole falls).
+DEFAULT_ENV = "seals/CartPole-v0"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,3 +99,17 @@ class RunConfig:
         if d.get("k_candidates") is not None:
             d["k_candidates"] = tuple(d["k_candidates"])
         return cls(**d)
+
+
+def unused_dir(path: str) -> str:
+    """``path`` if it is free (absent or empty), else the first free ``path-1``,
+    ``path-2``, ...: where a run whose ``--out`` was left to its default goes, so a
+    repeated command never meets its earlier run."""
+    def free(p):
+        return not os.path.exists(p) or (os.path.isdir(p) and not os.listdir(p))
+
+    n, out = 0, path
+    while not free(out):
+        n += 1
+        out = f"{path}-{n}"
+    return out

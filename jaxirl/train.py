@@ -31,8 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Adaptive-RBF inverse RL: learn a reward from demonstrations, train a "
             "policy on it and evaluate both against the true reward. With no "
-            "arguments: CartPole-v1 end to end (an expert is trained and cached on "
-            "first use)."
+            "arguments: seals/CartPole-v0 end to end (an expert is trained and "
+            "cached on first use)."
         ),
         formatter_class=DefaultsHelpFormatter,
     )
@@ -48,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
       help="kernel widths: fixed, density, cluster, covariance, learned")
     cli.add_run_arguments(p)
     a("--out", help="run directory (default runs/<env>-<width-method>-s<seed>, or "
-      "runs/<env>-<method>-s<seed> for a method other than rbf)")
+      "runs/<env>-<method>-s<seed> for a method other than rbf; where that is taken, the "
+      "first free one of <it>-1, <it>-2, ...). An --out that is not empty is an error")
     a("--resume", metavar="RUN_DIR", help="continue an interrupted run from its "
       "directory (its config.json is used; other options are ignored)")
     return p

@@ -317,15 +317,30 @@ def test_demos_error_is_value_error():
     assert issubclass(dm.DemosError, ValueError)
 
 
-def test_load_minari_needs_package():
-    try:
-        import minari  # noqa: F401
-    except ImportError:
-        with pytest.raises(dm.DemosError, match="optional 'minari' package"):
-            dm.load_minari("cartpole/expert-v0")
-        pytest.skip("minari not installed")
-    with pytest.raises(dm.DemosError, match="cannot load"):
+@pytest.mark.filterwarnings("ignore:.*is set to None:UserWarning",
+                            "ignore:env_spec is None:UserWarning")
+def test_load_minari_needs_package(tmp_path, monkeypatch):
+    # minari is in the test extra, so both paths run here (a missing package fails,
+    # it does not skip); tests/test_minari.py has the rest.
+    import sys
+
+    import minari
+    from gymnasium import spaces
+    from minari.data_collector import EpisodeBuffer
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    with pytest.raises(dm.DemosError, match="no such .npz file, Minari dataset"):
         dm.load_minari("no-such-namespace/no-such-dataset-v0")
+    buffers = [EpisodeBuffer(observations=o, actions=a, rewards=r, terminations=t,
+                             truncations=u) for o, a, r, t, u in zip(*_episodes())]
+    minari.create_dataset_from_buffers(
+        "cartpole/synthetic-v0", buffers, action_space=spaces.Discrete(2),
+        observation_space=spaces.Box(-np.inf, np.inf, (4,), np.float32),
+    )
+    assert dm.load_minari("cartpole/synthetic-v0", "CartPole-v1").num_transitions == 10
+    monkeypatch.setitem(sys.modules, "minari", None)  # as if not installed
+    with pytest.raises(dm.DemosError, match="optional 'minari' package"):
+        dm.load_minari("cartpole/synthetic-v0")
 
 
 @pytest.mark.parametrize(

@@ -96,7 +96,7 @@ def test_epic_is_defined_on_seals_thanks_to_random_coverage(demo_file):
     obs, _, nxt = random_transitions(spec, 8, 64, seed=0)
     r = np.asarray(spec.transition_reward(obs, None, nxt))
     assert 0.0 < r.mean() < 1.0  # both upright and fallen states
-    data = load_data(RunConfig(demos=demo_file).resolved())
+    data = load_data(RunConfig(env="CartPole-v1", demos=demo_file).resolved())
     x = data.expert_obs
     params = widths.init_rbf(x, 3, "cluster", seed=0)
     upright = params._replace(weights=jnp.ones(3))  # high near the expert's states

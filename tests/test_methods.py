@@ -265,7 +265,7 @@ TINY = ["--epochs", "1", "--ppo-updates", "2", "--eval-episodes", "2", "--quiet"
 def test_cli_method_writes_the_run_directory(method, demo_file, tmp_path, capsys):
     out = tmp_path / method
     extra = [] if method == "airl" else ["--no-controls"]
-    assert train.main(["--demos", demo_file, "--method", method, "--out", str(out),
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--method", method, "--out", str(out),
                        *TINY, *extra]) == 0
     row = json.load(open(out / "table_row.json"))
     assert row["method"] == method and row["scored_policy"] in row["returns"]
@@ -314,7 +314,7 @@ def test_a_new_method_is_one_value(demo_file, tmp_path, monkeypatch, capsys):
     toy = _toy_method()
     monkeypatch.setitem(m.base._METHODS, "toy", toy)
     out = tmp_path / "toy"
-    assert train.main(["--demos", demo_file, "--method", "toy", "--out", str(out),
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--method", "toy", "--out", str(out),
                        "--no-controls", *TINY]) == 0
     row = json.load(open(out / "table_row.json"))
     assert row["method"] == "toy" and row["label"] == "toy frozen reward"
@@ -322,11 +322,11 @@ def test_a_new_method_is_one_value(demo_file, tmp_path, monkeypatch, capsys):
                                    "random_policy"}
     assert "toy frozen reward" in capsys.readouterr().out
     saved = jaxirl.load_reward_params(out)
-    init = widths.init_poly(pipeline.load_data(RunConfig(demos=demo_file).resolved())
+    init = widths.init_poly(pipeline.load_data(RunConfig(env="CartPole-v1", demos=demo_file).resolved())
                             .fit_obs)
     np.testing.assert_array_equal(saved.weights, init.weights)
     sw = tmp_path / "sweep"
-    assert sweep.main(["--demos", demo_file, "--methods", "toy", "--seeds", "2",
+    assert sweep.main(["--env", "CartPole-v1", "--demos", demo_file, "--methods", "toy", "--seeds", "2",
                        "--out", str(sw), *TINY]) == 0
     table = open(sw / "table.md").read()
     assert "| toy |" in table, table
@@ -335,7 +335,7 @@ def test_a_new_method_is_one_value(demo_file, tmp_path, monkeypatch, capsys):
 def test_resumed_gail_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch):
     from jaxirl import checkpoint
 
-    small = ["--demos", demo_file, "--method", "gail", "--epochs", "2",
+    small = ["--env", "CartPole-v1", "--demos", demo_file, "--method", "gail", "--epochs", "2",
              "--ppo-updates", "2", "--eval-episodes", "2", "--quiet"]
     full, part = tmp_path / "full", tmp_path / "part"
     assert train.main([*small, "--out", str(full)]) == 0

@@ -18,7 +18,7 @@ SETTINGS = dict(epochs=2, ppo_updates=3, eval_episodes=2, baseline=False)
 
 @pytest.fixture(scope="module")
 def small_sweep(demo_file, tmp_path_factory):
-    rc = RunConfig(demos=demo_file, out="unused", **SETTINGS).resolved()
+    rc = RunConfig(env="CartPole-v1", demos=demo_file, out="unused", **SETTINGS).resolved()
     out = tmp_path_factory.mktemp("sweep")
     cfg = runs.SweepConfig(run=rc, ks=(2, 3), width_methods=("cluster", "learned"),
                            seeds=2, out=str(out))
@@ -41,7 +41,7 @@ def test_configuration_equals_single_run(small_sweep, demo_file, tmp_path):
     cfg, res = small_sweep
     i = runs.configurations(cfg).index(("learned", 3, 1))
     out = tmp_path / "single"
-    args = ["--demos", demo_file, "--out", str(out), "--k", "3", "--seed", "1",
+    args = ["--env", "CartPole-v1", "--demos", demo_file, "--out", str(out), "--k", "3", "--seed", "1",
             "--width-method", "learned", "--epochs", "2", "--ppo-updates", "3",
             "--eval-episodes", "2", "--no-baseline", "--no-controls", "--quiet"]
     assert train.main(args) == 0
@@ -114,7 +114,7 @@ def test_method_row_equals_single_run(methods_sweep, demo_file, tmp_path):
     # `jaxirl.train --method bc --seed 1` alone.
     _, res = methods_sweep
     out = tmp_path / "bc"
-    assert train.main(["--demos", demo_file, "--method", "bc", "--seed", "1",
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--method", "bc", "--seed", "1",
                        "--out", str(out), "--no-controls", *TINY]) == 0
     row = json.load(open(out / "table_row.json"))
     ret, sweep_ret = row["returns"]["bc_policy"], res["method_metrics"]["bc"]["returns"]
@@ -129,7 +129,7 @@ def test_method_row_equals_single_run(methods_sweep, demo_file, tmp_path):
 
 def test_methods_argument(demo_file, capsys):
     # An unknown name: one line naming the valid ones, before any work.
-    assert sweep.main(["--demos", demo_file, "--methods", "rbf,foo", "--quiet"]) == 2
+    assert sweep.main(["--env", "CartPole-v1", "--demos", demo_file, "--methods", "rbf,foo", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == ("error: unknown method 'foo'; valid methods: rbf, poly, gail, airl, "
                    "bc"), err
@@ -157,7 +157,7 @@ def test_four_cpu_devices_give_the_same_numbers(small_sweep, demo_file, tmp_path
         "from jaxirl.families import RBF\n"
         "from jaxirl.run_config import RunConfig\n"
         "assert len(jax.devices()) == 4, jax.devices()\n"
-        f"rc = RunConfig(demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
+        f"rc = RunConfig(env='CartPole-v1', demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
         f"cfg = runs.SweepConfig(run=rc, ks=(2, 3), width_methods=('cluster', 'learned'),"
         f" seeds=2, out={str(tmp_path)!r})\n"
         "r = runs.sweep(cfg, progress=False)\n"

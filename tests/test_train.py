@@ -26,7 +26,7 @@ SMALL = ["--k", "2", "--epochs", "3", "--ppo-updates", "4", "--eval-episodes", "
 
 def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, capsys):
     full = tmp_path / "full"
-    assert train.main(["--demos", demo_file, "--out", str(full), *SMALL]) == 0
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out", str(full), *SMALL]) == 0
 
     part = tmp_path / "part"
     real_save = checkpoint.save
@@ -39,7 +39,7 @@ def test_resumed_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch, caps
             raise KeyboardInterrupt
 
     monkeypatch.setattr(checkpoint, "save", interrupt_after_first_epoch)
-    assert train.main(["--demos", demo_file, "--out", str(part), *SMALL]) == 130
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out", str(part), *SMALL]) == 130
     assert "--resume" in capsys.readouterr().err
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert len(open(part / "metrics.jsonl").readlines()) == 1
@@ -76,9 +76,9 @@ def test_evaluations_on_the_worker_thread_give_the_inline_numbers(demo_file, tmp
     from jaxirl import overlap
 
     args = [a for a in SMALL if a not in ("--no-controls", "--no-baseline")]
-    assert train.main(["--demos", demo_file, "--out", str(tmp_path / "a"), *args]) == 0
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out", str(tmp_path / "a"), *args]) == 0
     monkeypatch.setattr(overlap, "inline", lambda: True)
-    assert train.main(["--demos", demo_file, "--out", str(tmp_path / "b"), *args]) == 0
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out", str(tmp_path / "b"), *args]) == 0
     ta, tb = (json.load(open(tmp_path / d / "table_row.json")) for d in "ab")
     assert ta["returns"] == tb["returns"]
     assert ta["poly_baseline"] == tb["poly_baseline"]
@@ -91,9 +91,60 @@ def test_existing_run_dir_is_not_overwritten(demo_file, tmp_path, capsys):
     out = tmp_path / "r"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    assert train.main(["--demos", demo_file, "--out", str(out), *SMALL]) == 2
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out", str(out), *SMALL]) == 2
     assert "exists and is not empty" in capsys.readouterr().err
     assert os.listdir(out) == ["keep.txt"]
+
+
+def test_a_repeated_default_run_gets_a_new_directory(demo_file, tmp_path, monkeypatch,
+                                                     capsys):
+    monkeypatch.chdir(tmp_path)
+    args = ["--env", "CartPole-v1", "--demos", demo_file, *SMALL]
+    assert train.main(args) == 0
+    assert train.main(args) == 0
+    first = os.path.join("runs", "CartPole-v1-learned-s0")
+    assert sorted(os.listdir("runs")) == ["CartPole-v1-learned-s0",
+                                          "CartPole-v1-learned-s0-1"]
+    assert f"run directory: {first}-1 " in capsys.readouterr().out
+    a, b = (open(os.path.join(d, "metrics.jsonl")).read() for d in (first, first + "-1"))
+    assert a == b  # the same config and seed: the same numbers, a new directory
+
+
+def test_console_script_runs_each_command(capsys):
+    from jaxirl import console
+
+    assert console.main(["info"]) == 0
+    assert "jax" in capsys.readouterr().out
+    for command in ("train", "sweep"):
+        assert console.main([command, "--env", "no-such-env", "--quiet"]) == 2
+    assert console.main(["experts", "--env", "no-such-env", "--out", "x.npz"]) == 2
+    assert "no-such-env" in capsys.readouterr().err
+    assert console.main([]) == 2
+    assert console.main(["nope"]) == 2
+    assert "unknown command 'nope'" in capsys.readouterr().err
+    script = os.path.join(os.path.dirname(sys.executable), "jaxirl")  # pip's entry point
+    installed = subprocess.run([script, "--help"], capture_output=True, text=True)
+    assert installed.returncode == 0 and "train" in installed.stdout
+
+
+def test_the_summary_says_whether_the_reward_beats_the_controls():
+    from jaxirl.outputs import verdict
+
+    row = {"label": "RBF", "scored_policy": "learned_reward_policy",
+           "normalised": {"learned_reward_policy": 0.99, "constant_control": -0.03,
+                          "random_control": 0.15, "poly_baseline": 0.97}}
+    assert verdict(row) == (
+        "verdict: RBF's policy reaches 0.990 of the way from random actions to the "
+        "expert, ahead of both controls (a constant reward -0.030, a random reward "
+        "0.150); the polynomial baseline 0.970")  # a competitor, not a control
+    row["normalised"]["constant_control"] = 1.0
+    assert verdict(row).startswith("verdict: a constant reward does as well (1.000 "
+                                   "against 0.990)")
+    row["normalised"].update(learned_reward_policy=0.41, constant_control=0.0,
+                             random_control=0.9)
+    assert verdict(row).startswith("verdict: RBF's policy (0.410) does worse than a "
+                                   "random reward (0.900)")
+    assert verdict({**row, "normalised": {"learned_reward_policy": 1.0}}) is None
 
 
 def _bad_pendulum_demos(tmp_path):
@@ -120,15 +171,15 @@ def _bad_pendulum_demos(tmp_path):
 )
 def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, tmp_path):
     out = tmp_path / "run"
-    args = ["--demos", demo_file, "--out", str(out), *SMALL]
+    args = ["--env", "CartPole-v1", "--demos", demo_file, "--out", str(out), *SMALL]
     if case == "dim":
-        args[1] = _bad_pendulum_demos(tmp_path)
+        args[3] = _bad_pendulum_demos(tmp_path)
     elif case == "method":
         args += ["--width-method", "wide"]
     elif case == "k":
         args += ["--k", "1"]
     elif case == "missing":
-        args[1] = str(tmp_path / "no-such-file.npz")
+        args[3] = str(tmp_path / "no-such-file.npz")
     elif case == "env":
         args += ["--env", "NoSuchEnv-v0"]
     elif case == "coverage":
@@ -145,9 +196,10 @@ def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, 
 
 
 @pytest.mark.slow
-def test_default_cartpole_command_end_to_end(tmp_path):
+def test_default_command_end_to_end(tmp_path):
     # The README's main command, with its own expert cache: exits 0, writes every file,
-    # and the IRL policy earns the expert's return in gymnasium.
+    # and on seals/CartPole-v0 (where a constant reward earns nothing) the fresh policy
+    # on the learned reward earns the expert's return, ahead of both controls.
     out = tmp_path / "run"
     env = dict(os.environ, JAXIRL_CACHE=str(tmp_path / "cache"))
     proc = subprocess.run(
@@ -158,12 +210,13 @@ def test_default_cartpole_command_end_to_end(tmp_path):
     for f in RUN_FILES:
         assert (out / f).exists(), f
     row = json.load(open(out / "table_row.json"))
-    assert row["returns"]["irl_policy"]["mean"] >= 475
-    # The fresh policy on the final reward is recorded but not asserted: on CartPole-v1
-    # (termination, a signed state reward) it is fragile; see the README.
-    assert row["returns"]["learned_reward_policy"]["mean"] > 0
+    assert row["env"] == "seals/CartPole-v0"
+    norm = row["normalised"]
+    assert norm["learned_reward_policy"] >= 0.95, row["returns"]
+    assert max(norm["constant_control"], norm["random_control"]) < 0.5, norm
     assert row["k"] in (2, 3) and row["k_source"] == "bandit"
     assert "fresh PPO on learned reward" in proc.stdout
+    assert "ahead of both controls" in proc.stdout
 
 
 @pytest.mark.parametrize("module", ["train", "sweep"])
@@ -190,7 +243,7 @@ def test_a_bug_keeps_its_traceback(demo_file, tmp_path):
         "def broken(*a, **k):\n"
         "    raise ValueError('an internal bug')\n"
         "pipeline.make_machine = broken\n"
-        f"sys.exit(train.main(['--demos', {demo_file!r}, '--out', "
+        f"sys.exit(train.main(['--env', 'CartPole-v1', '--demos', {demo_file!r}, '--out', "
         f"{str(tmp_path / 'run')!r}, '--quiet', '--k', '2']))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

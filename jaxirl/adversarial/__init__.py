@@ -51,8 +51,8 @@ falling cost, without fixing the sign of the reward in advance. Its limit: the c
 form is calibrated, the live discriminator is not. Once a policy stops falling, its
 absorbing frequency sinks toward the expert's prior and the logit toward 0, while live
 policy states are still told apart (negative logits), so ending can pay again late in
-a run (AIRL's ``g`` on CartPole-v1, README). DAC's own discriminator, which scores the
-absorbing state with the network, shares the live states' confidence.
+a run (AIRL's ``g`` on CartPole-v1, CHANGELOG.md). DAC's own discriminator, which
+scores the absorbing state with the network, shares the live states' confidence.
 
 AIRL (Fu et al. 2018): ``D(s, a, s') = exp(f) / (exp(f) + pi(a|s))``, ``f(s, s') =
 g(s) + gamma (1 - terminated) h(s') - h(s)``, so ``logit D = f - log pi(a|s)``; the

@@ -129,6 +129,18 @@ def _disc_tx(hp: AdversarialHparams) -> optax.GradientTransformation:
 
 
 class Adversarial(NamedTuple):
+    """GAIL's or AIRL's pure functions, as ``make_adversarial`` builds them.
+
+    Attributes:
+      init: ``(key, params, hparams) -> AdversarialState``.
+      step: ``(state, expert) -> (state, metrics)``, one epoch (jittable, vmappable).
+      init_params: ``(key, expert) -> params``, the discriminator's initial
+        parameters (host statistics, Linen init).
+      policy_reward: the reward PPO is trained on, from the discriminator.
+      cfg: the harness's static configuration.
+      adv: the adversarial settings.
+    """
+
     init: Callable[[PRNGKey, Any, AdversarialHparams], AdversarialState]
     step: Callable[[AdversarialState, ExpertData], tuple[AdversarialState, dict]]
     init_params: Callable[[PRNGKey, ExpertData], Any]

@@ -6,16 +6,20 @@ The expert is ``jaxirl.ppo`` with ``ppo.default_config(env)`` (``steps`` overrid
 number of training environment steps), trained in the JAX port, then evaluated in the
 gymnasium original (100 episodes, greedy policy, gymnasium seeds ``100000 + 1000 *
 seed + i``), and the demonstrations are recorded in the gymnasium original with the
-greedy policy (seeds ``seed + i``) and written by ``jaxirl.demos.save_demos``
-(``make_demos``). The number and length of the episodes default to the environment
-spec's (``envs.IRLDefaults``: the report's settings where it has them).
+greedy policy (seeds ``seed + i``) and written by ``jaxirl.demos.save_demos``, or as
+a Minari dataset by ``jaxirl.experts.minari_writer.save_minari`` (``make_demos``). The number
+and length of the episodes default to the environment spec's (``envs.IRLDefaults``:
+the report's settings where it has them).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -26,9 +30,46 @@ from jaxirl import demos as demos_lib
 from jaxirl import ppo
 from jaxirl.errors import UserError
 from jaxirl.evaluation import as_numpy_policy
+from jaxirl.experts import minari_writer
 
 EVAL_EPISODES = 100
 DEMONSTRATORS = ("ppo", "scripted")
+# How ``make_demos`` writes ``out``: an .npz file, or a Minari dataset id.
+
+
+def check_npz_out(path: str | os.PathLike) -> str:
+    """``path`` if it is a file path in a folder that exists (made) and is writable;
+    else ``UserError``."""
+    path = os.fspath(path)
+    if path.endswith("/") or os.path.isdir(path):
+        raise UserError(f"--out {path!r} is a directory; give a file path")
+    out_dir = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"cannot create the directory of --out: {err}") from None
+    if not os.access(out_dir, os.W_OK):
+        raise UserError(f"--out directory {out_dir!r} is not writable")
+    return path
+
+
+class OutFormat(NamedTuple):
+    """Where demonstrations go, as a value.
+
+    Attributes:
+      check: ``out -> where``: raises ``UserError`` on an ``out`` it cannot write
+        (called before any training); returns where the demonstrations will be.
+      save: ``(out, demonstrations) -> None``.
+    """
+
+    check: Callable[[str], str]
+    save: Callable[[str, demos_lib.Demonstrations], Any]
+
+
+OUT_FORMATS: dict[str, OutFormat] = {
+    "npz": OutFormat(check_npz_out, demos_lib.save_demos),
+    "minari": OutFormat(minari_writer.check_new_dataset, minari_writer.save_minari),
+}
 
 
 def _eval_seed(seed: int) -> int:
@@ -151,6 +192,8 @@ def with_obs_noise(eps, sigma: float, seed: int):
 
 
 def check_noise(action_noise: float, obs_noise: float) -> None:
+    """A ``UserError`` unless ``action_noise`` is in [0, 1] and ``obs_noise`` is a
+    finite number >= 0."""
     if not 0.0 <= action_noise <= 1.0:
         raise UserError(f"--action-noise must be in [0, 1], got {action_noise}")
     if not (np.isfinite(obs_noise) and obs_noise >= 0.0):
@@ -175,62 +218,11 @@ def _demonstrator(env_name: str, demonstrator: str, *, seed: int, steps: int | N
     return policy, eval_returns, "ppo, greedy", train_seconds
 
 
-def make_demos(
-    env_name: str,
-    *,
-    episodes: int | None = None,
-    max_steps: int | None = None,
-    seed: int = 0,
-    out: str | None = None,
-    steps: int | None = None,
-    expert: tuple[ppo.PPOState, np.ndarray] | None = None,
-    demonstrator: str = "ppo",
-    action_noise: float = 0.0,
-    obs_noise: float = 0.0,
-) -> demos_lib.Demonstrations:
-    """Trains (or reuses) an expert and records demonstrations in gymnasium.
-
-    Args:
-      env_name: a registered environment (``envs.env_names()``).
-      episodes: demonstration episodes (default: the spec's ``irl.demo_episodes``).
-      max_steps: steps per episode, at most the time limit (default: the spec's
-        ``irl.demo_steps``); shorter episodes end in a truncation.
-      seed: training seed and base gymnasium seed of the demonstrations.
-      out: when given, write the ``.npz`` there (atomically).
-      steps: expert training steps (None: the default budget).
-      expert: a ``(ppo_state, eval_returns)`` from ``train_expert(env_name, ...,
-        steps=steps)`` to reuse instead of training.
-      demonstrator: ``"ppo"`` (a PPO expert) or ``"scripted"`` (the spec's
-        hand-written controller, evaluated the same way).
-      action_noise: the fraction of the demonstrator's actions replaced by uniform
-        random ones while recording (``with_action_noise``; the evaluation
-        statistics are the clean demonstrator's, the demonstration returns the
-        noisy one's).
-      obs_noise: Gaussian noise on the recorded observations, in units of each
-        coordinate's standard deviation (``with_obs_noise``).
-
-    Returns:
-      The ``Demonstrations``; ``metadata`` records the environment, seed, the
-      demonstrator (``policy``), its evaluation statistics, demonstration returns and
-      the PPO config (PPO experts).
-    """
-    if demonstrator not in DEMONSTRATORS:
-        raise UserError(
-            f"unknown demonstrator {demonstrator!r}; choose one of "
-            f"{', '.join(DEMONSTRATORS)}"
-        )
-    episodes, max_steps = demo_size(env_name, episodes, max_steps)
-    check_noise(action_noise, obs_noise)
-    cfg = expert_config(env_name, steps)
-    policy, eval_returns, name, train_seconds = _demonstrator(
-        env_name, demonstrator, seed=seed, steps=steps, cfg=cfg, expert=expert
-    )
-    eps = episodes_lib.run_episodes(
-        env_name, with_action_noise(env_name, policy, action_noise, seed), episodes,
-        seed=seed, max_steps=max_steps,
-    )
-    eps = with_obs_noise(eps, obs_noise, seed)
-    meta = {
+def _metadata(env_name, seed, eval_returns, eps, episodes, max_steps, name,
+              action_noise, obs_noise, train_seconds, ppo_cfg) -> dict:
+    """A demonstrations file's metadata (``make_demos``); ``ppo_cfg`` None for a
+    demonstrator that is not PPO."""
+    return {
         "environment": envs.get_spec(env_name).name,
         "seed": int(seed),
         "expert_mean_return": float(np.mean(eval_returns)),
@@ -244,13 +236,84 @@ def make_demos(
         "policy": name,
         "action_noise": float(action_noise),
         "obs_noise": float(obs_noise),
-        "train_steps": int(cfg.total_steps) if demonstrator == "ppo" else None,
+        "train_steps": None if ppo_cfg is None else int(ppo_cfg.total_steps),
         "train_seconds": train_seconds,
-        "ppo_config": dataclasses.asdict(cfg) if demonstrator == "ppo" else None,
+        "ppo_config": None if ppo_cfg is None else dataclasses.asdict(ppo_cfg),
         "jax_version": jax.__version__,
     }
+
+
+def make_demos(
+    env_name: str,
+    *,
+    episodes: int | None = None,
+    max_steps: int | None = None,
+    seed: int = 0,
+    out: str | None = None,
+    steps: int | None = None,
+    expert: tuple[ppo.PPOState, np.ndarray] | None = None,
+    demonstrator: str = "ppo",
+    action_noise: float = 0.0,
+    obs_noise: float = 0.0,
+    out_format: str = "npz",
+) -> demos_lib.Demonstrations:
+    """Trains (or reuses) an expert and records demonstrations in gymnasium.
+
+    Args:
+      env_name: a registered environment (``envs.env_names()``).
+      episodes: demonstration episodes (default: the spec's ``irl.demo_episodes``).
+      max_steps: steps per episode, at most the time limit (default: the spec's
+        ``irl.demo_steps``); shorter episodes end in a truncation.
+      seed: training seed and base gymnasium seed of the demonstrations.
+      out: when given, where to write them: an ``.npz`` path (written atomically),
+        or with ``out_format="minari"`` a Minari dataset id, made under
+        ``$MINARI_DATASETS_PATH`` (``jaxirl.experts.minari_writer.save_minari``).
+      steps: expert training steps (None: the default budget).
+      expert: a ``(ppo_state, eval_returns)`` from ``train_expert(env_name, ...,
+        steps=steps)`` to reuse instead of training.
+      demonstrator: ``"ppo"`` (a PPO expert) or ``"scripted"`` (the spec's
+        hand-written controller, evaluated the same way).
+      action_noise: the fraction of the demonstrator's actions replaced by uniform
+        random ones while recording (``with_action_noise``; the evaluation
+        statistics are the clean demonstrator's, the demonstration returns the
+        noisy one's).
+      obs_noise: Gaussian noise on the recorded observations, in units of each
+        coordinate's standard deviation (``with_obs_noise``).
+      out_format: a key of ``OUT_FORMATS``, ``"npz"`` or ``"minari"``; the metadata is the
+        same in both (a Minari dataset keeps it in its ``jaxirl`` metadata entry).
+
+    Returns:
+      The ``Demonstrations``; ``metadata`` records the environment, seed, the
+      demonstrator (``policy``), its evaluation statistics, demonstration returns and
+      the PPO config (PPO experts).
+    """
+    if demonstrator not in DEMONSTRATORS:
+        raise UserError(
+            f"unknown demonstrator {demonstrator!r}; choose one of "
+            f"{', '.join(DEMONSTRATORS)}"
+        )
+    if out_format not in OUT_FORMATS:
+        raise UserError(
+            f"unknown format {out_format!r}; choose one of {', '.join(OUT_FORMATS)}"
+        )
+    episodes, max_steps = demo_size(env_name, episodes, max_steps)
+    check_noise(action_noise, obs_noise)
+    if out is not None:  # before any training
+        OUT_FORMATS[out_format].check(out)
+    cfg = expert_config(env_name, steps)
+    policy, eval_returns, name, train_seconds = _demonstrator(
+        env_name, demonstrator, seed=seed, steps=steps, cfg=cfg, expert=expert
+    )
+    eps = episodes_lib.run_episodes(
+        env_name, with_action_noise(env_name, policy, action_noise, seed), episodes,
+        seed=seed, max_steps=max_steps,
+    )
+    eps = with_obs_noise(eps, obs_noise, seed)
+    meta = _metadata(env_name, seed, eval_returns, eps, episodes, max_steps, name,
+                     action_noise, obs_noise, train_seconds,
+                     cfg if demonstrator == "ppo" else None)
     demos = demos_lib.from_episodes(eps, meta)
     if out is not None:
-        demos_lib.save_demos(out, demos)
+        OUT_FORMATS[out_format].save(out, demos)
     return demos
 

@@ -3,8 +3,12 @@
     python -m jaxirl.experts --env ENV --out runs/demos.npz
     python -m jaxirl.experts --env ENV --episodes 10 --max-steps 200 --seed 1 \\
         --out runs/demos.npz
+    python -m jaxirl.experts --env ENV --format minari --out cartpole/expert-v0
 
-The flags are checked before any training (``--out`` a writable file path, the
+With ``--format minari``, ``--out`` is a Minari dataset id, made under
+``$MINARI_DATASETS_PATH`` (Minari's default root when unset) as Minari itself makes
+one, so that ``--demos`` takes the same id (``jaxirl.demos_minari``). The flags are
+checked before any training (``--out`` a writable file path or a new dataset id, the
 environment, ``--steps``, ``--episodes``, ``--max-steps``, the noise levels); a bad
 one is one ``error:`` line on stderr and exit status 2. The work is
 ``jaxirl.experts.make_demos``.
@@ -13,7 +17,6 @@ one is one ``error:`` line on stderr and exit status 2. The work is
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 
@@ -21,11 +24,13 @@ import envs
 from jaxirl.errors import USER_ERRORS, UserError
 from jaxirl.experts import (
     DEMONSTRATORS,
+    OUT_FORMATS,
     check_noise,
     demo_size,
     expert_config,
     make_demos,
 )
+
 
 class _ArgError(Exception):
     pass
@@ -43,7 +48,13 @@ def _parser() -> argparse.ArgumentParser:
         "reward (default) or from the environment's scripted controller.",
     )
     p.add_argument("--env", required=True, help=f"one of {', '.join(envs.env_names())}")
-    p.add_argument("--out", required=True, help="output .npz path")
+    p.add_argument("--out", required=True,
+                   help="output .npz path; with --format minari a Minari dataset id, "
+                   "(namespace/)name-v<version>, made under $MINARI_DATASETS_PATH "
+                   "(default ~/.minari/datasets)")
+    p.add_argument("--format", default="npz", choices=OUT_FORMATS,
+                   help="npz: one .npz file (default); minari: a Minari dataset "
+                   "(needs jaxirl[minari]), which --demos reads by its id")
     p.add_argument("--demonstrator", default="ppo", choices=DEMONSTRATORS,
                    help="ppo: train a PPO expert (default); scripted: the "
                    "environment's hand-written controller")
@@ -63,19 +74,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check_out(path: str) -> None:
-    """Raises ``ValueError`` unless ``path`` is a file path in a writable folder."""
-    if path.endswith("/") or os.path.isdir(path):
-        raise UserError(f"--out {path!r} is a directory; give a file path")
-    out_dir = os.path.dirname(os.path.abspath(path))
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as err:
-        raise UserError(f"cannot create the directory of --out: {err}") from None
-    if not os.access(out_dir, os.W_OK):
-        raise UserError(f"--out directory {out_dir!r} is not writable")
-
-
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status (2 on bad arguments)."""
     try:
@@ -88,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             envs.get_spec(args.env)
         except ValueError as err:  # an unknown environment
             raise UserError(str(err)) from None
-        _check_out(args.out)
+        dest = OUT_FORMATS[args.format].check(args.out)
         expert_config(args.env, args.steps)
         episodes, max_steps = demo_size(args.env, args.episodes, args.max_steps)
         check_noise(args.action_noise, args.obs_noise)
@@ -97,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             args.env, episodes=episodes, max_steps=max_steps, seed=args.seed,
             out=args.out, steps=args.steps, demonstrator=args.demonstrator,
             action_noise=args.action_noise, obs_noise=args.obs_noise,
+            out_format=args.format,
         )
     except USER_ERRORS as err:
         print(f"error: {err}", file=sys.stderr)
@@ -110,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{m['expert_mean_return']:.1f} +- {m['expert_std_return']:.1f}\n"
         f"demonstrations: {demos.num_episodes} episodes x <= {max_steps} steps "
         f"({demos.num_transitions} transitions), mean return "
-        f"{m['demo_mean_return']:.1f} +- {m['demo_std_return']:.1f} -> {args.out}"
+        f"{m['demo_mean_return']:.1f} +- {m['demo_std_return']:.1f} -> {dest}"
     )
     return 0
 

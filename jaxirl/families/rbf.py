@@ -1,4 +1,4 @@
-"""The RBF reward family: ``R(s) = w . phi(standardise(s)) + b`` (METHOD.md section 1).
+"""The RBF reward family: ``R(s) = w . phi(standardise(s)) + b`` (docs/method.md).
 
 Isotropic and covariance-aware kernels share one parametrisation (see
 ``jaxirl.features``); K is padded to ``K_max`` with a mask, so one compiled step serves

@@ -31,6 +31,8 @@ def _bc(steps_per_epoch, *shapes) -> Machine:
 
 
 def setup(cfg, data, seeds=None) -> Setup:
+    """BC's initial state (the PPO policy network's initialisation), or states stacked
+    over ``seeds``, and its compiled epoch step."""
     m, expert = bc_machine(cfg), adversarial.expert_data(data)
     return Setup(m, initial_states(lambda key: m.init(key, expert,
                                                           bc.make_bc_hparams()),

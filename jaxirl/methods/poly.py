@@ -24,6 +24,8 @@ from jaxirl.widths import init_poly
 
 
 def setup(cfg, data, seeds=None) -> Setup:
+    """The polynomial family's initial state (weights 0), or states stacked over
+    ``seeds``, and its compiled IRL step."""
     m = pipeline.make_machine(cfg, POLY)
     poly, hp = init_poly(data.fit_obs), pipeline.run_hparams(cfg, False)
     return Setup(m, initial_states(lambda key: m.init(key, poly, hp), cfg, seeds),
@@ -31,6 +33,7 @@ def setup(cfg, data, seeds=None) -> Setup:
 
 
 def learned_reward(cfg, s: Setup, final) -> LearnedReward:
+    """The final polynomial rewards, trained on by fresh policies with the controls."""
     return LearnedReward(s.machine, distributed.fetch(final.reward_params),
                          scoring.control_rewards)
 

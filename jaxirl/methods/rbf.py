@@ -85,11 +85,14 @@ def setup(cfg, data, seeds=None) -> Setup:
 
 
 def learned_reward(cfg, s: Setup, final) -> LearnedReward:
+    """The final RBF rewards, trained on by fresh policies with the controls."""
     return LearnedReward(s.machine, distributed.fetch(final.reward_params),
                          scoring.control_rewards)
 
 
 def figures(cfg, history, s: Setup, learned, data, baseline) -> None:
+    """The run directory's figures: the gap (beside the baseline's), the widths, the
+    reward's progression and the expert's against the learned reward."""
     outputs.write_run_figures(cfg.out, cfg, s.row["k"], history, s.extra,
                               baseline and baseline["gaps"], data.expert_obs, learned)
 

@@ -141,6 +141,18 @@ def _mode(discrete: bool, pi) -> jax.Array:
 
 
 def log_prob(discrete: bool, pi, action: jax.Array) -> jax.Array:
+    """Log-probability of ``action`` under the policy's distribution ``pi``.
+
+    Args:
+      discrete: whether ``pi`` is categorical logits ``[..., A]`` (actions ``[...]``
+        int) or a diagonal Gaussian ``(mean [..., A], log_std [A])`` (actions
+        ``[..., A]``, unclipped).
+      pi: the actor's output.
+      action: the action taken.
+
+    Returns:
+      ``[...]`` log-probabilities.
+    """
     if discrete:
         logp = jax.nn.log_softmax(pi)
         return jnp.take_along_axis(logp, action[..., None], axis=-1)[..., 0]
@@ -150,6 +162,7 @@ def log_prob(discrete: bool, pi, action: jax.Array) -> jax.Array:
 
 
 def entropy(discrete: bool, pi) -> jax.Array:
+    """``[...]`` entropy of the policy's distribution ``pi`` (as in ``log_prob``)."""
     if discrete:
         logp = jax.nn.log_softmax(pi)
         return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
