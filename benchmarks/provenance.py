@@ -8,6 +8,7 @@ import json
 import math
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -23,8 +24,8 @@ def provenance(script: str, argv: list[str] | None) -> dict:
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, check=False,
                             capture_output=True, text=True).stdout.strip()
     return {
-        "command": " ".join(["python", script,
-                             *(argv if argv is not None else sys.argv[1:])]),
+        "command": shlex.join(["python", script,
+                               *(argv if argv is not None else sys.argv[1:])]),
         "commit": commit,
         "versions": {"python": platform.python_version(), "jax": jax.__version__},
         "device": _device(jax),
