@@ -331,35 +331,6 @@ def is_npz_source(source: str | os.PathLike) -> bool:
     return os.path.isfile(source) or source.lower().endswith(".npz")
 
 
-def load(source: str | os.PathLike, env_name=None) -> Demonstrations:
-    """What ``--demos`` names: an ``.npz`` file or a local Minari dataset.
-
-    Args:
-      source: an ``.npz`` file (``is_npz_source``: read by ``load_demos``); else a
-        Minari dataset, a directory or a dataset id under ``$MINARI_DATASETS_PATH``
-        (``jaxirl.demos_minari.load_minari``; never downloaded).
-      env_name: when given, the data must have been recorded in that environment.
-
-    Raises:
-      DemosError: one line, as ``load_demos`` / ``load_minari``.
-    """
-    if is_npz_source(source):
-        return load_demos(source, env_name)
-    return load_minari(source, env_name)
-
-
-def load_minari(source: str | os.PathLike, env_name=None) -> Demonstrations:
-    """Reads a local Minari dataset (needs the optional ``minari`` package).
-
-    ``jaxirl.demos_minari.load_minari``, here beside the ``.npz`` reader: ``source``
-    is a dataset directory or an id under ``$MINARI_DATASETS_PATH``; nothing is ever
-    downloaded. Validated as a file is (``from_arrays``).
-    """
-    from jaxirl import demos_minari  # it imports this module
-
-    return demos_minari.load_minari(source, env_name)
-
-
 __all__ = [
     "ARRAY_FIELDS",
     "FORMAT_VERSION",
@@ -369,9 +340,7 @@ __all__ = [
     "from_arrays",
     "from_episodes",
     "is_npz_source",
-    "load",
     "load_demos",
-    "load_minari",
     "save_demos",
     "transition_obs_index",
     "validate",

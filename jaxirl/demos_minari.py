@@ -49,7 +49,7 @@ import re
 import numpy as np
 
 from envs.registry import get_spec
-from jaxirl.demos import from_arrays
+from jaxirl.demos import from_arrays, is_npz_source, load_demos
 from jaxirl.demos_validation import (
     FORMAT_VERSION,
     DemosError,
@@ -63,6 +63,7 @@ __all__ = [
     "datasets_root",
     "find_dataset",
     "import_minari",
+    "load",
     "load_minari",
 ]
 
@@ -339,3 +340,20 @@ def load_minari(source: str | os.PathLike, env_name=None) -> Demonstrations:
     }
     meta = _metadata(raw, dataset, episodes, name, env_name)
     return from_arrays(arrays, meta, name, env_name)
+
+
+def load(source: str | os.PathLike, env_name=None) -> Demonstrations:
+    """What ``--demos`` names: an ``.npz`` file or a local Minari dataset.
+
+    Args:
+      source: an ``.npz`` file (``jaxirl.demos.is_npz_source``: read by
+        ``jaxirl.demos.load_demos``); else a Minari dataset, a directory or a dataset
+        id under ``$MINARI_DATASETS_PATH`` (``load_minari``; never downloaded).
+      env_name: when given, the data must have been recorded in that environment.
+
+    Raises:
+      DemosError: one line, as ``load_demos`` / ``load_minari``.
+    """
+    if is_npz_source(source):
+        return load_demos(source, env_name)
+    return load_minari(source, env_name)

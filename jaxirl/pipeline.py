@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxirl import config, demos, distributed, experts, geometry, ppo
+from jaxirl import config, demos, demos_minari, distributed, experts, geometry, ppo
 from jaxirl.families.base import RewardFamily
 from jaxirl.irl import IRL, Expert, frozen, make_irl
 from jaxirl.seeds import run_keys
@@ -77,9 +77,9 @@ def demos_path(cfg) -> str:
 
 def load_data(cfg, log: Callable[[str], Any] = print) -> RunData:
     """The user's demonstrations (``--demos``: an ``.npz`` file or a local Minari
-    dataset, ``demos.load``), or the cached expert's (made on first use)."""
+    dataset, ``demos_minari.load``), or the cached expert's (made on first use)."""
     if cfg.demos is not None:
-        demo = demos.load(cfg.demos, env_name=cfg.env)
+        demo = demos_minari.load(cfg.demos, env_name=cfg.env)
     else:
         path = demos_path(cfg)
         if not os.path.exists(path):

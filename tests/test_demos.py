@@ -11,6 +11,7 @@ import pytest
 
 from envs.gymnasium_adapter import Episodes
 from jaxirl import demos as dm
+from jaxirl import demos_minari
 
 
 def _episodes(lengths=(3, 5, 2), d=4, discrete=True, seed=0) -> Episodes:
@@ -330,17 +331,18 @@ def test_load_minari_needs_package(tmp_path, monkeypatch):
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(dm.DemosError, match="no such .npz file, Minari dataset"):
-        dm.load_minari("no-such-namespace/no-such-dataset-v0")
+        demos_minari.load_minari("no-such-namespace/no-such-dataset-v0")
     buffers = [EpisodeBuffer(observations=o, actions=a, rewards=r, terminations=t,
                              truncations=u) for o, a, r, t, u in zip(*_episodes())]
     minari.create_dataset_from_buffers(
         "cartpole/synthetic-v0", buffers, action_space=spaces.Discrete(2),
         observation_space=spaces.Box(-np.inf, np.inf, (4,), np.float32),
     )
-    assert dm.load_minari("cartpole/synthetic-v0", "CartPole-v1").num_transitions == 10
+    synthetic = demos_minari.load_minari("cartpole/synthetic-v0", "CartPole-v1")
+    assert synthetic.num_transitions == 10
     monkeypatch.setitem(sys.modules, "minari", None)  # as if not installed
     with pytest.raises(dm.DemosError, match="optional 'minari' package"):
-        dm.load_minari("cartpole/synthetic-v0")
+        demos_minari.load_minari("cartpole/synthetic-v0")
 
 
 @pytest.mark.parametrize(

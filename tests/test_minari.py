@@ -22,7 +22,7 @@ from minari.data_collector import EpisodeBuffer
 from envs.cartpole import state_feedback
 from envs.gymnasium_adapter import run_episodes
 from jaxirl import demos as dm
-from jaxirl import train
+from jaxirl import demos_minari, train
 from jaxirl.experts import minari_writer
 from jaxirl.experts.__main__ import main as experts_main
 
@@ -78,8 +78,8 @@ def test_experts_minari_dataset_round_trips_to_the_npz_arrays(env, tmp_path, cap
     assert experts_main(["--env", env, *RECORD, "--format", "minari",
                          "--out", "jaxirl/scripted-v0"]) == 0
     assert "jaxirl/scripted-v0" in capsys.readouterr().out
-    a = dm.load(npz, env_name=env)
-    b = dm.load("jaxirl/scripted-v0", env_name=env)
+    a = demos_minari.load(npz, env_name=env)
+    b = demos_minari.load("jaxirl/scripted-v0", env_name=env)
     for field in dm.ARRAY_FIELDS:
         x, y = getattr(a, field), getattr(b, field)
         assert x.dtype == y.dtype, field
@@ -251,7 +251,7 @@ def test_a_failed_write_leaves_no_dataset(minari_root, monkeypatch):
     assert not (minari_root / "cartpole" / "half-v0").exists()
     assert not list(minari_root.glob(".jaxirl-*"))  # nor the temporary root
     with pytest.raises(dm.DemosError, match="no such .npz file"):
-        dm.load("cartpole/half-v0")
+        demos_minari.load("cartpole/half-v0")
 
 
 def test_a_missing_id_is_never_downloaded(monkeypatch):
@@ -263,7 +263,7 @@ def test_a_missing_id_is_never_downloaded(monkeypatch):
     monkeypatch.setattr(hosting, "download_dataset", no_download)
     monkeypatch.setattr(minari, "download_dataset", no_download)
     with pytest.raises(dm.DemosError, match="never downloaded"):
-        dm.load("D4RL/door/human-v2", env_name="CartPole-v1")
+        demos_minari.load("D4RL/door/human-v2", env_name="CartPole-v1")
 
 
 def test_without_minari_a_dataset_is_a_one_line_error(monkeypatch, capsys, tmp_path):
