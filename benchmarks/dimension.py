@@ -76,8 +76,9 @@ def epoch_cost(d: int, epochs: int) -> float:
 
     times: list[float] = []
     with tempfile.TemporaryDirectory() as out:
+        # at the budget of d <= 16 (envs.reach.budget_scale): the step's own cost
         cfg = RunConfig(env=f"reach/d{d}", demonstrator="scripted", baseline=False,
-                        out=out, epochs=epochs + 1).resolved()
+                        out=out, epochs=epochs + 1, ppo_updates=20).resolved()
         s = get_method("rbf").setup(cfg, pipeline.load_data(cfg))
         pipeline.run_epochs(s.machine.irl.step, pipeline.stack([s.state]), s.expert,
                             epochs + 1,
@@ -152,6 +153,9 @@ def main(argv=None) -> int:
                    help="dimensions whose epoch cost is timed ('' for none)")
     p.add_argument("--cost-epochs", type=int, default=5)
     p.add_argument("--plot", help="draw both curves into this PNG")
+    p.add_argument("--update", action="store_true",
+                   help="keep the rows (and epoch costs) of the existing --json file "
+                   "that this command does not make; each row records its commit")
     a = p.parse_args(argv)
     dims = [int(x) for x in a.dims.split(",") if x]
     variants = [v for v in a.relevant.split(",") if v]
@@ -189,13 +193,34 @@ def main(argv=None) -> int:
         print("\n| d | seconds per IRL epoch (rbf, default) |\n|---|---|")
         for d, s in costs.items():
             print(f"| {d} | {s:.3f} |")
+    record = {"benchmark": "dimension", "results": results, "epoch_cost_s": costs,
+              "eval_episodes": a.eval_episodes,
+              **provenance("benchmarks/dimension.py", argv)}
+    for r in results:
+        r["commit"] = record["commit"]
+    if a.update and a.json and os.path.exists(a.json):
+        record = updated(a.json, record)
     if a.plot:
-        plot(results, costs, a.plot)
+        plot(record["results"], record["epoch_cost_s"], a.plot)
     if a.json:
-        write_json(a.json, {"benchmark": "dimension", "results": results,
-                            "epoch_cost_s": costs, "eval_episodes": a.eval_episodes,
-                            **provenance("benchmarks/dimension.py", argv)})
+        write_json(a.json, record)
     return 0
+
+
+def updated(path: str, record: dict) -> dict:
+    """``record`` with the rows and epoch costs of the results file at ``path`` that
+    it does not have (in that file's order, new rows after), and that file's
+    provenance under ``earlier``."""
+    with open(path) as f:
+        old = json.load(f)
+    made = {(r["env"], r["method"]): r for r in record["results"]}
+    rows = [made.pop((r["env"], r["method"]), None) or {"commit": old["commit"], **r}
+            for r in old["results"]]
+    earlier = old.get("earlier") or [{k: old[k] for k in ("command", "commit", "date")}]
+    return {**record, "results": rows + list(made.values()),
+            "epoch_cost_s": {**old.get("epoch_cost_s", {}),
+                             **{str(d): s for d, s in record["epoch_cost_s"].items()}},
+            "earlier": earlier}
 
 
 if __name__ == "__main__":

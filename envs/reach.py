@@ -120,6 +120,15 @@ def is_reach_name(env) -> bool:
     return isinstance(env, str) and env.startswith(PREFIX)
 
 
+def budget_scale(r: int) -> int:
+    """PPO's updates (the expert's, and each IRL epoch's) as a multiple of those at
+    ``r <= 16`` controlled coordinates: one more multiple for every 16 more. The
+    variance of a Gaussian policy's gradient estimate grows with the action's
+    dimension; at ``r = 32`` the RBF reward's fresh policy reaches 0.95 of the expert
+    with twice the updates and 0.89 without (CHANGELOG.md)."""
+    return -(-r // 16)
+
+
 def reach_spec(env_name: str) -> EnvSpec:
     """The spec of ``reach/d<d>[-r<r>]``.
 
@@ -137,6 +146,7 @@ def reach_spec(env_name: str) -> EnvSpec:
         raise ValueError(f"{env_name}: needs 1 <= r <= d <= {MAX_DIM}")
     env = Reach(d, r)
     reward = env.distance_reward
+    scale = budget_scale(r)
     return EnvSpec(
         name=name(d, r),
         make=lambda **kw: Reach(d, r, **kw),
@@ -153,10 +163,10 @@ def reach_spec(env_name: str) -> EnvSpec:
             # 16 envs x 50 steps (an episode an update), gamma 0.95 for the 50-step
             # horizon, a narrow initial policy (a wide one's random walk hides the
             # goal's pull), rewards normalised (IRL's learned reward has no scale).
-            ppo=dict(num_envs=16, num_steps=50, num_updates=300, update_epochs=4,
+            ppo=dict(num_envs=16, num_steps=50, num_updates=300 * scale, update_epochs=4,
                      num_minibatches=4, gamma=0.95, lr=1e-3, ent_coef=0.0,
                      init_log_std=-0.5, normalize_reward=True),
             irl=IRLDefaults(demo_episodes=20, demo_steps=50, k_candidates=(2, 3, 4, 5),
-                            bandit_trials=10, epochs=8, ppo_updates=20),
+                            bandit_trials=10, epochs=8, ppo_updates=20 * scale),
         ),
     )

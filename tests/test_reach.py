@@ -22,6 +22,14 @@ def test_names(name, d, r) -> None:
     assert not spec.terminates and spec.scripted_policy is not None
 
 
+@pytest.mark.parametrize("name, scale", [("reach/d16", 1), ("reach/d64-r16", 1),
+                                         ("reach/d17", 2), ("reach/d32", 2),
+                                         ("reach/d64-r33", 3), ("reach/d64", 4)])
+def test_ppo_budgets_grow_with_the_controlled_coordinates(name, scale) -> None:
+    spec = envs.get_spec(name)
+    assert (spec.irl.ppo_updates, spec.ppo["num_updates"]) == (20 * scale, 300 * scale)
+
+
 @pytest.mark.parametrize("name", ["reach/d", "reach/d4-r5", "reach/d0", "reach/d4-r0",
                                   "reach/d2000", "reach/x4"])
 def test_bad_names(name) -> None:
