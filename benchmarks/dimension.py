@@ -218,8 +218,8 @@ def updated(path: str, record: dict) -> dict:
             for r in old["results"]]
     earlier = old.get("earlier") or [{k: old[k] for k in ("command", "commit", "date")}]
     return {**record, "results": rows + list(made.values()),
-            "epoch_cost_s": {**old.get("epoch_cost_s", {}),
-                             **{str(d): s for d, s in record["epoch_cost_s"].items()}},
+            "epoch_cost_s": {int(d): s for d, s in {**old.get("epoch_cost_s", {}),
+                                                    **record["epoch_cost_s"]}.items()},
             "earlier": earlier}
 
 

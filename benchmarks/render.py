@@ -63,9 +63,13 @@ class Source(NamedTuple):
         commit = (r.get("commit") or "")[:7] or "unknown"
         jax = r.get("versions", {}).get("jax")
         where = "; ".join(x for x in (jax and f"jax {jax}", r.get("device")) if x)
-        return (f"Data: [`{os.path.basename(self.path)}`]({link}), written by "
+        text = (f"Data: [`{os.path.basename(self.path)}`]({link}), written by "
                 f"`{r.get('command', '?')}` at commit `{commit}` on "
-                f"{r.get('date', '?')}" + (f" ({where})" if where else "") + ".\n")
+                f"{r.get('date', '?')}" + (f" ({where})" if where else "") + ".")
+        for e in r.get("earlier", []):  # rows kept from before (``--update``)
+            text += (f" The rows it did not make: `{e['command']}` at commit "
+                     f"`{e['commit'][:7]}` on {e['date']}.")
+        return text + "\n"
 
 
 # ------------------------------------------------------------------ numbers
