@@ -3,6 +3,7 @@
     python benchmarks/dimension.py [--dims 4,8,16,32,64] [--relevant all,2]
         [--methods rbf,rbf-relevance,poly,airl,gail,bc] [--seeds 0,1,2]
         [--eval-episodes 100] [--out runs/dimension] [--json FILE] [--cost-dims ...]
+        [--update]
 
 Two variants of the goal-reaching family (``envs/reach.py``): ``all``, every coordinate
 controlled and rewarded (``reach/d<d>``), and ``r``, ``r`` relevant coordinates among
@@ -20,7 +21,9 @@ The cost of one IRL epoch (the default rbf step, compiled, median of ``--cost-ep
 epochs after the first) is measured in this process for each of ``--cost-dims``.
 
 Prints Markdown tables and, with ``--json``, writes every per-seed figure with the
-command, commit, versions, device and date.
+command, commit, versions, device and date; ``--update`` remakes only the rows
+asked for and keeps the file's others (each row records its commit, the file's earlier
+commands go under ``earlier``).
 """
 
 from __future__ import annotations
