@@ -73,6 +73,7 @@ def run_one(out: str, env: str, method: str, seed: int, episodes: int) -> dict:
 
 def epoch_cost(d: int, epochs: int) -> float:
     """Seconds of one compiled IRL epoch of the default rbf step on ``reach/d<d>``."""
+    from envs.reach import EPOCH_UPDATES
     from jaxirl import pipeline
     from jaxirl.methods import get_method
     from jaxirl.run_config import RunConfig
@@ -81,7 +82,8 @@ def epoch_cost(d: int, epochs: int) -> float:
     with tempfile.TemporaryDirectory() as out:
         # at the budget of d <= 16 (envs.reach.budget_scale): the step's own cost
         cfg = RunConfig(env=f"reach/d{d}", demonstrator="scripted", baseline=False,
-                        out=out, epochs=epochs + 1, ppo_updates=20).resolved()
+                        out=out, epochs=epochs + 1,
+                        ppo_updates=EPOCH_UPDATES).resolved()
         s = get_method("rbf").setup(cfg, pipeline.load_data(cfg))
         pipeline.run_epochs(s.machine.irl.step, pipeline.stack([s.state]), s.expert,
                             epochs + 1,

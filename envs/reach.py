@@ -120,6 +120,10 @@ def is_reach_name(env) -> bool:
     return isinstance(env, str) and env.startswith(PREFIX)
 
 
+EXPERT_UPDATES = 300  # the PPO expert's updates at r <= 16 (times budget_scale)
+EPOCH_UPDATES = 20  # PPO updates per IRL epoch at r <= 16 (likewise)
+
+
 def budget_scale(r: int) -> int:
     """PPO's updates (the expert's, and each IRL epoch's) as a multiple of those at
     ``r <= 16`` controlled coordinates: one more multiple for every 16 more. The
@@ -163,10 +167,11 @@ def reach_spec(env_name: str) -> EnvSpec:
             # 16 envs x 50 steps (an episode an update), gamma 0.95 for the 50-step
             # horizon, a narrow initial policy (a wide one's random walk hides the
             # goal's pull), rewards normalised (IRL's learned reward has no scale).
-            ppo=dict(num_envs=16, num_steps=50, num_updates=300 * scale, update_epochs=4,
-                     num_minibatches=4, gamma=0.95, lr=1e-3, ent_coef=0.0,
-                     init_log_std=-0.5, normalize_reward=True),
+            ppo=dict(num_envs=16, num_steps=50, num_updates=EXPERT_UPDATES * scale,
+                     update_epochs=4, num_minibatches=4, gamma=0.95, lr=1e-3,
+                     ent_coef=0.0, init_log_std=-0.5, normalize_reward=True),
             irl=IRLDefaults(demo_episodes=20, demo_steps=50, k_candidates=(2, 3, 4, 5),
-                            bandit_trials=10, epochs=8, ppo_updates=20 * scale),
+                            bandit_trials=10, epochs=8,
+                            ppo_updates=EPOCH_UPDATES * scale),
         ),
     )
