@@ -533,7 +533,8 @@ def page(name: str, sources: list[Source], page_dir: str) -> str:
     title, intro = PAGES[name]
     order = [b for b, (p, _) in RENDERERS.items() if p == name]
     mine = sorted((s for s in sources if RENDERERS[s.rec["benchmark"]][0] == name),
-                  key=lambda s: (order.index(s.rec["benchmark"]), s.path))
+                  key=lambda s: (order.index(s.rec["benchmark"]),
+                                 os.path.basename(s.path) != HEADLINE, s.path))
     counts = {b: sum(s.rec["benchmark"] == b for s in mine) for b in order}
     sections = []
     for s in mine:
