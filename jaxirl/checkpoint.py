@@ -19,6 +19,7 @@ from flax import serialization
 
 from jaxirl.errors import UserError
 from jaxirl.families import family_of, get_family
+from jaxirl.families.base import states_only
 from jaxirl.reward import reward
 
 
@@ -146,15 +147,21 @@ def load_reward_params(run_dir: str | os.PathLike):
 
 
 def load_reward(run_dir: str | os.PathLike):
-    """The learned reward of a run as a function of raw observations.
+    """The learned reward of a run as a function of raw observations (and actions).
 
     Returns:
-      ``reward_fn(obs [..., d]) -> [...]``, pure JAX (usable under ``jit``, ``grad``
-      and ``vmap``); the parameters are closed over.
+      ``reward_fn(obs [..., d], actions [..., m] = None) -> [...]``, pure JAX (usable
+      under ``jit``, ``grad`` and ``vmap``); the parameters are closed over. A reward of
+      states ignores ``actions``; a reward with an action cost (``--action-cost``)
+      needs them.
     """
     params = load_reward_params(run_dir)
+    family = family_of(params)
 
-    def reward_fn(obs):
-        return reward(params, obs)
+    def reward_fn(obs, actions=None):
+        if actions is None and family.inputs is not states_only:
+            raise ValueError(f"the reward in {run_dir} is one of states and actions: "
+                             "call it with reward_fn(obs, actions)")
+        return reward(params, family.inputs(obs, actions))
 
     return reward_fn

@@ -52,6 +52,10 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       "demonstrations and the start states: never narrower than where a learner "
       "starts, coordinates the expert leaves as they were drawn all but ignored, "
       "--scale-floor unused (see jaxirl.geometry)")
+    a("--action-cost", action="store_true",
+      help="rbf and poly: a reward of the state and the action, the state reward plus "
+      "a learned quadratic cost of each action coordinate (continuous actions; see "
+      "jaxirl.families.action_cost), for tasks that charge for the action")
     a("--epochs", type=int, help="IRL epochs (default: the environment's, times the "
       "method's epoch scale: twice for gail and airl)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started; "

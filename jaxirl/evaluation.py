@@ -23,10 +23,11 @@ import envs
 from envs import gymnasium_adapter
 from envs.spec import EnvSpec
 from jaxirl.epic import epic_distance, pearson
+from jaxirl.families import family_of
 from jaxirl.ppo.config import PPOConfig
 from jaxirl.ppo.networks import as_policy_params, make_policy
 from jaxirl.ppo.state import PolicyParams, PPOState
-from jaxirl.reward import RewardParams, reward
+from jaxirl.reward import RewardParams, on_states, reward
 
 
 def _finite_or_none(x) -> float | None:
@@ -47,7 +48,8 @@ def reward_agreement(
 
     Args:
       env: the environment (a name or its spec).
-      params: learned reward parameters (a state-only reward ``R(s)``).
+      params: learned reward parameters, a reward of states ``R(s)`` or of states
+        and actions (the correlations with the state reward read its state part).
       expert_obs: ``[N, d]`` expert states.
       transitions: ``(obs [M, d], actions [M, ...], next_obs [M, d])`` from the
         demonstrations for EPIC, which runs on them and on as many random-policy
@@ -92,13 +94,13 @@ def reward_agreement(
 # rewards of one shape compiles each once.
 @functools.partial(jax.jit, static_argnums=0)
 def _correlation(spec, params, obs):
-    return pearson(reward(params, obs), spec.state_reward(obs))
+    return pearson(reward(on_states(params), obs), spec.state_reward(obs))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _epic(spec, gamma, params, obs, act, nxt, cov, cov_a):
     def learned(s, a, s2):
-        return reward(params, s)
+        return reward(params, family_of(params).inputs(s, a))
 
     return epic_distance(
         learned, spec.transition_reward, obs, act, nxt, cov, cov_a, gamma=gamma

@@ -28,7 +28,11 @@ import optax
 from jaxirl import ppo
 from jaxirl.config import Hparams, StaticConfig
 from jaxirl.families.base import RewardFamily
-from jaxirl.losses import compute_feature_matching_loss, feature_expectations, live_fraction
+from jaxirl.losses import (
+    compute_feature_matching_loss,
+    feature_expectations,
+    live_fraction,
+)
 from jaxirl.ppo.rollout import first_episode_weights, first_episodes_return
 from jaxirl.types import PRNGKey
 
@@ -65,10 +69,13 @@ class Expert(NamedTuple):
       obs: ``[N, d]`` the expert's pre-step states.
       live: ``[]`` the expert's ``jaxirl.losses.live_fraction`` over the IRL horizon
         (``jaxirl.demos.live_fraction``); read only with ``Hparams.absorbing``.
+      actions: ``[N, ...]`` the expert's actions in those states, or None; read only
+        by a reward of states and actions (``RewardFamily.inputs``).
     """
 
     obs: jax.Array
     live: jax.Array
+    actions: jax.Array | None = None
 
 
 def as_expert(expert) -> Expert:
@@ -194,7 +201,8 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
       last PPO update), ``lr`` (the weights' step this epoch), ``reward_params`` (after
       the update) and the family's ``report`` (RBF: ``widths [K_max]``).
     """
-    ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=family.reward)
+    ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=family.reward,
+                                       reward_inputs=family.inputs)
     roll = ppo.make_rollout(cfg.env_name, cfg.ppo, cfg.rollout_envs, cfg.rollout_steps)
 
     def init(key: PRNGKey, reward_params: RewardParams, hp: Hparams,
@@ -212,17 +220,21 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
 
     def step(state: IRLState, expert) -> tuple[IRLState, dict]:
         hp, params = state.hparams, state.reward_params
-        expert_obs, expert_live = as_expert(expert)
+        expert = as_expert(expert)
+        expert_obs = family.inputs(expert.obs, expert.actions)
+        expert_live = expert.live
         expert_live = jnp.where(hp.absorbing > 0, expert_live, 1.0)
         key, k_roll = jax.random.split(state.key)
         ppo_state, ppo_metrics = ppo_train(state.ppo_state, params)
         traj = jax.lax.stop_gradient(roll(ppo_state, k_roll))
         weights = first_episode_weights(traj)
         policy_live = policy_live_fraction(traj, weights, hp)
-        mu_e, mu_p = feature_expectations(family, params, expert_obs, traj.obs, weights)
+        policy_obs = family.inputs(traj.obs, traj.action)
+        mu_e, mu_p = feature_expectations(family, params, expert_obs, policy_obs,
+                                          weights)
         new, opt_state, loss = update_reward(
             family, params, state.opt_state, state.init_reward_params, hp, expert_obs,
-            traj.obs, weights, expert_live, policy_live,
+            policy_obs, weights, expert_live, policy_live,
         )
         # with absorbing states the live fraction is one more feature (the bias's)
         gap = jnp.linalg.norm(expert_live * mu_e - policy_live * mu_p)

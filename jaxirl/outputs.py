@@ -31,7 +31,7 @@ from flax import serialization, traverse_util
 import envs
 from jaxirl import plots
 from jaxirl.checkpoint import atomic_write_bytes, atomic_write_json
-from jaxirl.reward import reward
+from jaxirl.reward import on_states, reward
 
 METRICS = "metrics.jsonl"
 
@@ -96,13 +96,14 @@ def write_reward_figures(
     """Where the spec has a grid: the learned reward on its slice at three epochs
     (``reward_progression.png``) and, with a state reward, against the true one
     (``expert_vs_learned.png``). ``to_reward`` maps an epoch's stored parameters (shaped
-    like ``template``) to the reward's (AIRL: its state reward ``g``)."""
+    like ``template``) to the reward's (AIRL: its state reward ``g``); a reward of
+    states and actions is drawn by its state part."""
     if spec.grid_ranges is None:  # nothing to draw the reward on
         return
     obs_slice = spec.obs_slice()[0]
     grid = obs_slice.shape[:2]
     flat = obs_slice.reshape(-1, obs_slice.shape[-1])
-    on_flat = jax.jit(lambda p: reward(p, flat))
+    on_flat = jax.jit(lambda p: reward(on_states(p), flat))
     picks = sorted({1, max(1, epochs // 2), epochs})
     on_slice = [
         np.asarray(on_flat(to_reward(row_reward_params(history[e - 1], template))))

@@ -36,6 +36,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxirl import config, demos, demos_minari, distributed, experts, geometry, ppo
+from jaxirl.errors import UserError
+from jaxirl.families.action_cost import ACTION_COST, with_action_cost
 from jaxirl.families.base import RewardFamily
 from jaxirl.irl import IRL, Expert, frozen, make_irl
 from jaxirl.seeds import run_keys
@@ -101,7 +103,13 @@ def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
     obs = demos.expert_states(demo).astype(np.float32)
     live = np.float32(demos.live_fraction(demo, horizon))
     fit = obs[demos.supported_states(demo)]
-    return RunData(demo, obs, transitions, Expert(obs, live), fit)
+    return RunData(demo, obs, transitions, Expert(obs, live, _as_jax(demo.actions)), fit)
+
+
+def _as_jax(actions: np.ndarray) -> np.ndarray:
+    """Actions in JAX's default dtypes (int32 or float32)."""
+    return actions.astype(np.int32 if np.issubdtype(actions.dtype, np.integer)
+                          else np.float32)
 
 
 def reward_standardiser(cfg, expert_obs: np.ndarray):
@@ -114,6 +122,26 @@ def bandit_standardiser(cfg, units):
     """The units the bandit clusters in: the reward's ``units`` where the geometry
     says so, else None (the expert's own)."""
     return units if geometry.GEOMETRIES[cfg.geometry].bandit_in_units else None
+
+
+def reward_model(cfg, family: RewardFamily, params, data: RunData
+                 ) -> tuple[RewardFamily, Any]:
+    """``(family, params)`` of ``cfg``'s reward: ``family``'s own, or with
+    ``cfg.action_cost`` the state reward ``params`` plus a learned quadratic cost of
+    the action (``families.action_cost``; weight 0 at first), bounded as the
+    environment's actions are. Continuous actions only (``check_action_cost``)."""
+    if not cfg.action_cost:
+        return family, params
+    m = data.expert.actions.shape[-1]
+    lo, hi = cfg.spec.action_bounds
+    return ACTION_COST, with_action_cost(params, np.full(m, lo), np.full(m, hi))
+
+
+def check_action_cost(cfg, data: RunData) -> None:
+    """``UserError`` for ``--action-cost`` on demonstrations of discrete actions."""
+    if cfg.action_cost and data.expert.actions.ndim != 2:
+        raise UserError(f"--action-cost needs continuous actions; {cfg.spec.name}'s "
+                        "demonstrations have discrete ones")
 
 
 # ------------------------------------------------------------------------- machine

@@ -15,7 +15,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from jaxirl.families import family_of
+from jaxirl.families import family_of, on_states
 from jaxirl.families.poly import PolyParams
 from jaxirl.families.rbf import RBFParams, pad_rbf, rbf_widths
 from jaxirl.features import Standardiser
@@ -26,6 +26,7 @@ __all__ = [
     "RBFReward",
     "RewardParams",
     "features",
+    "on_states",
     "pad_rbf",
     "rbf_widths",
     "reward",

@@ -41,6 +41,7 @@ class RunConfig:
     coverage: float = 0.5
     scale_floor: float | None = None  # default: the environment's (IRLDefaults)
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
+    action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
     epochs: int | None = None
     ppo_updates: int | None = None
     rollout_envs: int = 32

@@ -20,6 +20,7 @@ from envs.episodes import evaluate_policy
 from envs.gymnasium_adapter import as_numpy_policy
 from jaxirl import distributed, ppo
 from jaxirl.evaluation import reward_agreement
+from jaxirl.families import ActionCostParams
 from jaxirl.pipeline import Machine, RunData, index
 from jaxirl.seeds import eval_seed
 
@@ -96,7 +97,13 @@ def control_rewards(learned, key):
     (0 unless absorbing states trained it: then the control has the learned value of
     ending an episode, and only the shape of the reward is random). Eager: under one
     ``jax.jit`` XLA fuses the norms with their neighbours and the random weights
-    differ in their last bits."""
+    differ in their last bits. An action-cost reward's controls are its base's, with
+    no action cost."""
+    if isinstance(learned, ActionCostParams):
+        zero = jnp.zeros_like(learned.weights)
+        const, rand = control_rewards(learned.base, key)
+        return (learned._replace(base=const, weights=zero),
+                learned._replace(base=rand, weights=zero))
     const = learned._replace(
         weights=jnp.zeros_like(learned.weights), bias=jnp.ones_like(learned.bias)
     )

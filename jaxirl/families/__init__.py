@@ -1,17 +1,19 @@
 """Reward families: the interface (``base.RewardFamily``), the built-in RBF,
-polynomial and MLP (AIRL's state reward) families, and the lookup from a name or a
+polynomial and MLP (AIRL's state reward) families, a state family with a learned
+action cost (``action_cost``), and the lookup from a name or a
 parameter pytree to its family."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from jaxirl.families.action_cost import ACTION_COST, ActionCostParams, on_states
 from jaxirl.families.base import RewardFamily
 from jaxirl.families.mlp import MLP_REWARD, MLPParams
 from jaxirl.families.poly import POLY, PolyParams
 from jaxirl.families.rbf import RBF, RBFParams
 
-_FAMILIES: dict[str, RewardFamily] = {f.name: f for f in (RBF, POLY, MLP_REWARD)}
+_FAMILIES: dict[str, RewardFamily] = {f.name: f for f in (RBF, POLY, MLP_REWARD, ACTION_COST)}
 
 
 def register_family(family: RewardFamily) -> RewardFamily:
@@ -40,6 +42,8 @@ def family_of(params: Any) -> RewardFamily:
 
 
 __all__ = [
+    "ACTION_COST",
+    "ActionCostParams",
     "MLP_REWARD",
     "MLPParams",
     "POLY",
@@ -49,5 +53,6 @@ __all__ = [
     "RewardFamily",
     "family_of",
     "get_family",
+    "on_states",
     "register_family",
 ]

@@ -22,6 +22,11 @@ Params = Any  # the family's parameter pytree
 Hparams = Any  # jaxirl.config.Hparams
 
 
+def states_only(obs: jax.Array, action: Any = None) -> jax.Array:
+    """A reward of states reads a transition's pre-step state alone."""
+    return obs
+
+
 class RewardFamily(NamedTuple):
     """The pure functions that define a reward family.
 
@@ -46,6 +51,10 @@ class RewardFamily(NamedTuple):
       meta: ``params -> dict`` of plain numbers that ``template`` needs (saved beside a
         reward).
       template: ``meta -> params`` of zeros with the saved shapes (to restore into).
+      inputs: ``(obs [..., d], action [..., ...]) -> [..., D]``, what ``reward`` and
+        ``features`` read of a transition: the state (the default) or, for a reward of
+        states and actions, both (``families.action_cost``). The IRL step and PPO's
+        reward call it on the expert's and the policy's transitions.
     """
 
     name: str
@@ -59,6 +68,7 @@ class RewardFamily(NamedTuple):
     report: Callable[[Params], dict]
     meta: Callable[[Params], dict]
     template: Callable[[dict], Params]
+    inputs: Callable[[jax.Array, Any], jax.Array] = states_only
 
 
 def standardised_rows(standardiser, states: jax.Array) -> tuple[jax.Array, tuple]:

@@ -16,7 +16,7 @@ import numpy as np
 from jaxirl import distributed, outputs, pipeline, plots, scoring
 from jaxirl.evaluation import summarise_returns
 from jaxirl.families import POLY
-from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart
+from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
 from jaxirl.methods.shared import initial_states, method_row, sweep_config
 from jaxirl.pipeline import stack
 from jaxirl.seeds import run_keys
@@ -26,10 +26,17 @@ from jaxirl.widths import init_poly
 def setup(cfg, data, seeds=None) -> Setup:
     """The polynomial family's initial state (weights 0), or states stacked over
     ``seeds``, and its compiled IRL step."""
-    m = pipeline.make_machine(cfg, POLY)
-    poly, hp = init_poly(data.fit_obs), pipeline.run_hparams(cfg, False)
+    family, poly = pipeline.reward_model(cfg, POLY, init_poly(data.fit_obs), data)
+    m, hp = pipeline.make_machine(cfg, family), pipeline.run_hparams(cfg, False)
     return Setup(m, initial_states(lambda key: m.init(key, poly, hp), cfg, seeds),
                  data.expert)
+
+
+def check(cfg, data=None, sweep=None) -> None:
+    """The counts, and ``--action-cost`` against the demonstrations' actions."""
+    check_counts(cfg)
+    if data is not None:
+        pipeline.check_action_cost(cfg, data)
 
 
 def learned_reward(cfg, s: Setup, final) -> LearnedReward:
@@ -59,8 +66,8 @@ def run_baseline(cfg, data, seeds: Sequence[int],
                  callbacks: Sequence[pipeline.EpochCallback] = ()) -> BaselineResult:
     """The same loop with polynomial features, then a fresh policy on each reward
     (``callbacks`` after every epoch of both)."""
-    machine = pipeline.make_machine(cfg, POLY)
-    poly = init_poly(data.fit_obs)
+    family, poly = pipeline.reward_model(cfg, POLY, init_poly(data.fit_obs), data)
+    machine = pipeline.make_machine(cfg, family)
     hp = pipeline.run_hparams(cfg, False)
     states = stack([machine.init(run_keys(s).irl, poly, hp) for s in seeds])
     final, metrics = pipeline.run_epochs(machine.irl.step, states, data.expert,
@@ -105,6 +112,6 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
 POLY_METHOD = Method(
     name="poly", label="polynomial feature matching", short="polynomial",
     scored_policy="learned_reward_policy", setup=setup, learned_reward=learned_reward,
-    figures=figures, features="poly", feature_matching=True, sweep=sweep,
+    figures=figures, check=check, features="poly", feature_matching=True, sweep=sweep,
     row_name="polynomial",
 )

@@ -45,6 +45,7 @@ def check(cfg, data=None, sweep=None) -> None:
     check_counts(cfg, extra=("bandit_trials",))
     if data is None:
         return
+    pipeline.check_action_cost(cfg, data)
     n = checks.n_distinct_rows(data.fit_obs)
     if sweep is None and cfg.k is not None:
         checks.check_k(cfg.k, n)
@@ -76,9 +77,10 @@ def setup(cfg, data, seeds=None) -> Setup:
     init = widths.init_rbf_info(
         data.fit_obs, k, cfg.width_method, cfg.seed, coverage=cfg.coverage,
         standardiser=units)
-    machine = pipeline.make_machine(cfg, RBF)
+    family, params = pipeline.reward_model(cfg, RBF, init.params, data)
+    machine = pipeline.make_machine(cfg, family)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
-    state = machine.init(run_keys(cfg.seed).irl, init.params, hp)
+    state = machine.init(run_keys(cfg.seed).irl, params, hp)
     row = {"width_method": cfg.width_method, "k": k, "k_source": k_source,
            "silhouette": silhouette}
     return Setup(machine, state, data.expert, row, timings, init.widths)
@@ -105,15 +107,15 @@ def configurations(scfg) -> list[tuple[str, int, int]]:
             for s in range(scfg.seeds)]
 
 
-def _init_states(scfg, machine, fit_obs, std):
+def _init_states(scfg, machine, data, std):
     rc, k_max = scfg.run, max(scfg.ks)
     shaped = "covariance" in scfg.width_methods  # one shape for every stacked state
     return stack([
         machine.init(
             run_keys(seed).irl,
-            widths.init_rbf(fit_obs, k, method, seed, k_max=k_max,
-                            coverage=rc.coverage, standardiser=std,
-                            covariance=shaped),
+            pipeline.reward_model(rc, RBF, widths.init_rbf(
+                data.fit_obs, k, method, seed, k_max=k_max, coverage=rc.coverage,
+                standardiser=std, covariance=shaped), data)[1],
             pipeline.run_hparams(rc, method == "learned"),
         )
         for method, k, seed in configurations(scfg)
@@ -150,12 +152,12 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     bres = bandit.select_k(data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
                            standardiser=pipeline.bandit_standardiser(rc, units))
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
-    machine = pipeline.make_machine(rc, RBF)
+    machine = pipeline.make_machine(rc, pipeline.reward_model(rc, RBF, None, data)[0])
     confs = configurations(scfg)
     bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
-        machine.irl.step, _init_states(scfg, machine, data.fit_obs, units), data.expert,
+        machine.irl.step, _init_states(scfg, machine, data, units), data.expert,
         rc.epochs, scfg.chunk_size, [tick],
     )
     t_irl = time.perf_counter() - t0

@@ -17,7 +17,8 @@ and ``learn(state, collected, reward)``, for a reward of whole transitions)::
 
 The reward the policy optimises is ``reward_fn(reward_params, obs)`` evaluated on the
 raw (unnormalised) pre-step observation ``s_t`` of every transition
-``(s_t, a_t, s_{t+1})``, or the environment's true reward when ``reward_fn`` is None.
+``(s_t, a_t, s_{t+1})`` (or on ``reward_inputs(s_t, a_t)``, a reward of states and
+actions), or the environment's true reward when ``reward_fn`` is None.
 Episode metrics always report the *true* return.
 
 Warm start: ``train(state, ...)`` continues from ``state`` (parameters, optimiser

@@ -37,12 +37,15 @@ RewardFn = Callable[[Any, jax.Array], jax.Array]
 
 
 def _optimised_reward(
-    reward_fn: RewardFn | None, reward_params: Any, traj: Step
+    reward_fn: RewardFn | None, reward_params: Any, traj: Step,
+    reward_inputs: Callable | None = None,
 ) -> jax.Array:
-    """``[T, B]`` reward PPO optimises: ``reward_fn`` on raw ``s_t``, or the env's."""
+    """``[T, B]`` reward PPO optimises: ``reward_fn`` on raw ``s_t`` (or on
+    ``reward_inputs(s_t, a_t)``), or the env's."""
     if reward_fn is None:
         return traj.true_reward
-    flat = traj.obs.reshape(-1, traj.obs.shape[-1])
+    x = traj.obs if reward_inputs is None else reward_inputs(traj.obs, traj.action)
+    flat = x.reshape(-1, x.shape[-1])
     return jnp.reshape(
         reward_fn(reward_params, flat), traj.true_reward.shape
     ).astype(jnp.float32)
@@ -253,7 +256,8 @@ def make_learner(env: str | EnvSpec, config: PPOConfig) -> PPOLearner:
 
 
 def make_ppo(
-    env: str | EnvSpec, config: PPOConfig, reward_fn: RewardFn | None = None
+    env: str | EnvSpec, config: PPOConfig, reward_fn: RewardFn | None = None,
+    reward_inputs: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
 ) -> tuple[Callable[[PRNGKey], PPOState], Callable[[PPOState, Any], tuple]]:
     """Builds the pure ``init`` and ``train`` functions.
 
@@ -263,6 +267,9 @@ def make_ppo(
       config: static settings.
       reward_fn: ``reward_fn(reward_params, obs [N, d]) -> [N]`` on raw pre-step
         observations; None: the environment's true reward.
+      reward_inputs: ``(obs [T, B, d], action [T, B, ...]) -> [T, B, D]``, what
+        ``reward_fn`` reads of each transition instead of ``obs`` (a reward of states
+        and actions: ``RewardFamily.inputs``); None: the observations.
 
     Returns:
       ``(init, train)``: ``init(key) -> PPOState`` and
@@ -279,8 +286,8 @@ def make_ppo(
     def train(ppo_state: PPOState, reward_params: Any) -> tuple[PPOState, dict]:
         def body(state, _):  # one PPO update: rollout, the reward, GAE, epochs
             c = learner.collect(state)
-            return learner.learn(state, c, _optimised_reward(reward_fn, reward_params,
-                                                             c.traj))
+            return learner.learn(state, c, _optimised_reward(
+                reward_fn, reward_params, c.traj, reward_inputs))
 
         return jax.lax.scan(body, ppo_state, None, config.num_updates)
 

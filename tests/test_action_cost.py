@@ -1,0 +1,154 @@
+"""A state reward with a learned action cost: values, gradients, the feature-matching
+update, the IRL step on a continuous task, saving, the controls, the CLI's checks."""
+
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+from jaxirl import checkpoint, config, irl, ppo, scoring, widths
+from jaxirl.families import ACTION_COST, RBF, family_of
+from jaxirl.families.action_cost import (
+    ActionCostParams,
+    action_features,
+    inputs,
+    on_states,
+    with_action_cost,
+)
+from jaxirl.losses import feature_expectations
+from jaxirl.reward import reward
+
+
+@pytest.fixture(scope="module")
+def states():
+    rng = np.random.default_rng(0)
+    return rng.normal(size=(300, 3)).astype(np.float32)
+
+
+def _params(states, weights=(-0.5, -2.0), low=-2.0, high=2.0):
+    base = widths.init_rbf(states, 3, "cluster", seed=0)
+    p = with_action_cost(base, np.full(2, low), np.full(2, high))
+    return p._replace(weights=jnp.asarray(weights, jnp.float32))
+
+
+def test_reward_is_the_state_reward_plus_the_clipped_scaled_action_cost(states):
+    p = _params(states)
+    s = jnp.asarray(states[:4])
+    a = jnp.array([[0.0, 0.0], [1.0, -1.0], [4.0, 0.5], [-3.0, -9.0]])
+    # (clip(a) / 2)^2: [0, 0], [.25, .25], [1, .0625], [1, 1]
+    cost = jnp.array([0.0, -0.5 * 0.25 - 2.0 * 0.25, -0.5 - 2.0 * 0.0625, -2.5])
+    np.testing.assert_allclose(reward(p, inputs(s, a)), reward(p.base, s) + cost,
+                               rtol=1e-6, atol=1e-6)
+    assert family_of(p) is ACTION_COST and on_states(p) is p.base
+    assert on_states(p.base) is p.base
+    np.testing.assert_allclose(action_features(p, a)[2], [1.0, 0.0625])
+    phi = ACTION_COST.features(p, inputs(s, a))
+    assert phi.shape == (4, 3 + 2)
+    np.testing.assert_allclose(phi[:, :3], RBF.features(p.base, s), rtol=1e-6)
+
+
+def test_inputs_of_another_width_are_refused(states):
+    p = _params(states)
+    with pytest.raises(ValueError, match=r"\[\.\.\., 5\]"):
+        reward(p, jnp.zeros((2, 3)))
+
+
+def test_gradients_match_finite_differences(states, x64):
+    p = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), _params(states))
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(np.concatenate(
+        [states[:16], rng.uniform(-1.5, 1.5, (16, 2))], 1), jnp.float64)
+
+    def total(weights, centres, log_widths):
+        q = p._replace(weights=weights,
+                       base=p.base._replace(centres=centres, log_widths=log_widths))
+        return reward(q, x).sum()
+
+    check_grads(total, (p.weights, p.base.centres, p.base.log_widths), order=1,
+                modes=("rev",), atol=1e-5, rtol=1e-5)
+    # and in the state and the action themselves (a differentiable module)
+    check_grads(lambda z: reward(p, z).sum(), (x,), order=1, modes=("rev",),
+                atol=1e-5, rtol=1e-5)
+
+
+def test_feature_matching_charges_a_policy_that_acts_harder_than_the_expert(states):
+    # The action weights' gradient step is lr * (E_E[(a/b)^2] - E_pi[(a/b)^2]).
+    p = _params(states, weights=(0.0, 0.0))
+    hp = config.make_hparams(lr=0.5)
+    opt = irl.make_optimizer(ACTION_COST, p, hp).init(p)
+    rng = np.random.default_rng(2)
+    expert = inputs(jnp.asarray(states), 0.1 * rng.normal(size=(300, 2)))
+    policy = inputs(jnp.asarray(states[:200]).reshape(20, 10, 3),
+                    rng.uniform(-2, 2, (20, 10, 2)))
+    w = jnp.ones((20, 10))
+    mu_e, mu_p = feature_expectations(ACTION_COST, p, expert, policy, w)
+    new, _, _ = irl.update_reward(ACTION_COST, p, opt, p, hp, expert, policy, w)
+    np.testing.assert_allclose(new.weights, 0.5 * (mu_e - mu_p)[3:], rtol=1e-5)
+    assert (new.weights < -0.1).all()  # E_pi[(a/2)^2] = 1/3 against 0.0025
+    np.testing.assert_allclose(new.base.weights, 0.5 * (mu_e - mu_p)[:3], rtol=1e-5,
+                               atol=1e-7)
+    np.testing.assert_array_equal(new.low, p.low)
+
+
+def test_the_irl_step_learns_an_action_cost_on_a_continuous_task():
+    env = "Pendulum-v1"
+    tiny = ppo.default_config(env, warm_start=True, num_envs=4, num_steps=16,
+                              num_updates=2, num_minibatches=2)
+    cfg = config.StaticConfig(env_name=env, ppo=tiny, rollout_envs=4, rollout_steps=20)
+    m = irl.make_irl(cfg, ACTION_COST)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(200, 3)).astype(np.float32)
+    base = widths.init_rbf(obs, 2, "cluster", seed=0)
+    p = with_action_cost(base, -2.0, 2.0)
+    state = m.init(jax.random.key(0), p, config.make_hparams(lr=1.0))
+    # an expert that barely acts; PPO's Gaussian starts with std 1, so after a short
+    # training the weight is about E_E[(a/2)^2] - E_pi[(a/2)^2] ~ 0 - 0.25
+    expert = irl.Expert(jnp.asarray(obs), jnp.float32(1.0),
+                        jnp.asarray(0.01 * rng.normal(size=(200, 1)), jnp.float32))
+    new, metrics = jax.jit(m.step)(state, expert)
+    assert new.reward_params.weights.shape == (1,)
+    assert -0.4 < float(new.reward_params.weights[0]) < -0.1
+    np.testing.assert_allclose(metrics["action_weights"], new.reward_params.weights)
+
+
+def test_a_saved_action_cost_reward_loads_and_needs_the_actions(states, tmp_path):
+    p = _params(states)
+    checkpoint.save_reward(tmp_path, p)
+    fn = checkpoint.load_reward(tmp_path)
+    s, a = states[:5], np.full((5, 2), 0.7, np.float32)
+    np.testing.assert_allclose(fn(s, a), reward(p, inputs(s, a)), rtol=1e-6)
+    with pytest.raises(ValueError, match="states and actions"):
+        fn(s)
+    # a reward of states ignores actions
+    (tmp_path / "b").mkdir()
+    checkpoint.save_reward(tmp_path / "b", p.base)
+    np.testing.assert_allclose(checkpoint.load_reward(tmp_path / "b")(s, a),
+                               reward(p.base, s), rtol=1e-6)
+
+
+def test_controls_have_no_action_cost(states):
+    p = _params(states)
+    const, rand = scoring.control_rewards(p, jax.random.key(0))
+    assert isinstance(const, ActionCostParams) and isinstance(rand, ActionCostParams)
+    np.testing.assert_array_equal(const.weights, 0.0)
+    np.testing.assert_array_equal(rand.weights, 0.0)
+    c_base, r_base = scoring.control_rewards(p.base, jax.random.key(0))
+    np.testing.assert_array_equal(const.base.weights, c_base.weights)
+    np.testing.assert_array_equal(rand.base.weights, r_base.weights)
+
+
+def test_action_cost_on_discrete_actions_is_a_one_line_error(demo_file, tmp_path):
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "jaxirl.train", "--env", "CartPole-v1", "--demos",
+         demo_file, "--action-cost", "--epochs", "1", "--out", str(out)],
+        capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [(
+        "error: --action-cost needs continuous actions; CartPole-v1's "
+        "demonstrations have discrete ones")]
+    assert not out.exists()
