@@ -29,25 +29,25 @@ def states():
     return rng.normal(size=(300, 3)).astype(np.float32)
 
 
-def _params(states, weights=(-0.5, -2.0), low=-2.0, high=2.0):
+def _params(states, weight=-2.0, low=-2.0, high=2.0):
     base = widths.init_rbf(states, 3, "cluster", seed=0)
     p = with_action_cost(base, np.full(2, low), np.full(2, high))
-    return p._replace(weights=jnp.asarray(weights, jnp.float32))
+    return p._replace(weights=jnp.asarray([weight], jnp.float32))
 
 
 def test_reward_is_the_state_reward_plus_the_clipped_scaled_action_cost(states):
     p = _params(states)
     s = jnp.asarray(states[:4])
     a = jnp.array([[0.0, 0.0], [1.0, -1.0], [4.0, 0.5], [-3.0, -9.0]])
-    # (clip(a) / 2)^2: [0, 0], [.25, .25], [1, .0625], [1, 1]
-    cost = jnp.array([0.0, -0.5 * 0.25 - 2.0 * 0.25, -0.5 - 2.0 * 0.0625, -2.5])
+    # (clip(a) / 2)^2: [0, 0], [.25, .25], [1, .0625], [1, 1]; their means times -2
+    cost = -2.0 * jnp.array([0.0, 0.25, 0.53125, 1.0])
     np.testing.assert_allclose(reward(p, inputs(s, a)), reward(p.base, s) + cost,
                                rtol=1e-6, atol=1e-6)
     assert family_of(p) is ACTION_COST and on_states(p) is p.base
     assert on_states(p.base) is p.base
-    np.testing.assert_allclose(action_features(p, a)[2], [1.0, 0.0625])
+    np.testing.assert_allclose(action_features(p, a)[:, 0], [0.0, 0.25, 0.53125, 1.0])
     phi = ACTION_COST.features(p, inputs(s, a))
-    assert phi.shape == (4, 3 + 2)
+    assert phi.shape == (4, 3 + 1)
     np.testing.assert_allclose(phi[:, :3], RBF.features(p.base, s), rtol=1e-6)
 
 
@@ -76,8 +76,9 @@ def test_gradients_match_finite_differences(states, x64):
 
 
 def test_feature_matching_charges_a_policy_that_acts_harder_than_the_expert(states):
-    # The action weights' gradient step is lr * (E_E[(a/b)^2] - E_pi[(a/b)^2]).
-    p = _params(states, weights=(0.0, 0.0))
+    # The action weight's gradient step is lr * (E_E[e(a)] - E_pi[e(a)]), e the mean
+    # square of a / bound.
+    p = _params(states, weight=0.0)
     hp = config.make_hparams(lr=0.5)
     opt = irl.make_optimizer(ACTION_COST, p, hp).init(p)
     rng = np.random.default_rng(2)
@@ -88,7 +89,7 @@ def test_feature_matching_charges_a_policy_that_acts_harder_than_the_expert(stat
     mu_e, mu_p = feature_expectations(ACTION_COST, p, expert, policy, w)
     new, _, _ = irl.update_reward(ACTION_COST, p, opt, p, hp, expert, policy, w)
     np.testing.assert_allclose(new.weights, 0.5 * (mu_e - mu_p)[3:], rtol=1e-5)
-    assert (new.weights < -0.1).all()  # E_pi[(a/2)^2] = 1/3 against 0.0025
+    assert new.weights[0] < -0.1  # E_pi[e] = 1/3 against 0.0025
     np.testing.assert_allclose(new.base.weights, 0.5 * (mu_e - mu_p)[:3], rtol=1e-5,
                                atol=1e-7)
     np.testing.assert_array_equal(new.low, p.low)
@@ -112,7 +113,7 @@ def test_the_irl_step_learns_an_action_cost_on_a_continuous_task():
     new, metrics = jax.jit(m.step)(state, expert)
     assert new.reward_params.weights.shape == (1,)
     assert -0.4 < float(new.reward_params.weights[0]) < -0.1
-    np.testing.assert_allclose(metrics["action_weights"], new.reward_params.weights)
+    np.testing.assert_allclose(metrics["action_weight"], new.reward_params.weights[0])
 
 
 def test_a_saved_action_cost_reward_loads_and_needs_the_actions(states, tmp_path):

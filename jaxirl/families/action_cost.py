@@ -1,13 +1,16 @@
 """A state reward plus a learned quadratic cost of the action: ``R(s, a)``.
 
-``R(s, a) = R_base(s) + v . ((clip(a) / bound)^2)``, with ``R_base`` any family of
-states (RBF, polynomial features) and ``v [m]`` one weight an action coordinate,
-trained with the base's weights by the same feature matching: the features are the
-base's followed by ``(a / bound)^2``, so ``v`` moves by ``lr (E_E[a^2] - E_pi[a^2])``
-and a policy that acts harder than the expert is charged for it. A state reward cannot
-express a task's control cost (brax's reacher pays ``-|a|^2`` every step); this is
-the smallest family that can, and ``v`` is 0 (the base reward) where the expert and the
-policy act alike.
+``R(s, a) = R_base(s) + v * mean_j (clip(a_j) / bound_j)^2``, with ``R_base`` any family
+of states (RBF, polynomial features) and ``v`` one weight, trained with the base's
+weights by the same feature matching: the features are the base's followed by the
+action's mean square ``e(a)``, so ``v`` moves by ``lr (E_E[e] - E_pi[e])`` and a policy
+that acts harder than the expert is charged for it. A state reward cannot express a
+task's control cost (brax's reacher pays ``-|a|^2`` every step, as MuJoCo's tasks charge
+``c |a|^2``); this is the smallest family that can, and ``v`` is 0 (the base reward)
+where the expert and the policy act alike. One weight for all coordinates, as those
+tasks charge them, keeps the cost one feature among the base's whatever the action's
+dimension (one weight a coordinate made the cost dominate a 32-D action's reward:
+``CHANGELOG.md``).
 
 The reward's input is one array, the raw state followed by the action as the policy
 emits it (``inputs(obs, action) = [s, a]``, ``[..., d + m]``); actions are clipped to
@@ -31,7 +34,7 @@ class ActionCostParams(NamedTuple):
 
     Attributes:
         base: the state reward's parameters (``RBFParams``, ``PolyParams``, ...).
-        weights: ``[m]`` the action cost's weights (negative: a cost).
+        weights: ``[1]`` the action cost's weight (negative: a cost).
         low, high: ``[m]`` the action's bounds (fixed).
     """
 
@@ -54,7 +57,7 @@ def with_action_cost(base: Any, low, high) -> ActionCostParams:
     low, high = jnp.broadcast_arrays(jnp.asarray(low, jnp.float32),
                                      jnp.asarray(high, jnp.float32))
     low, high = jnp.atleast_1d(low), jnp.atleast_1d(high)
-    return ActionCostParams(base, jnp.zeros(low.shape, jnp.float32), low, high)
+    return ActionCostParams(base, jnp.zeros((1,), jnp.float32), low, high)
 
 
 def _state_dim(params: ActionCostParams) -> int:
@@ -68,7 +71,7 @@ def inputs(obs: jax.Array, action: jax.Array) -> jax.Array:
 
 
 def _split(params: ActionCostParams, x: jax.Array) -> tuple[jax.Array, jax.Array]:
-    d, m = _state_dim(params), int(jnp.shape(params.weights)[-1])
+    d, m = _state_dim(params), int(jnp.shape(params.low)[-1])
     if jnp.ndim(x) == 0 or jnp.shape(x)[-1] != d + m:
         raise ValueError(
             f"an action-cost reward takes [..., d + m] = [..., {d + m}] inputs (the "
@@ -79,20 +82,22 @@ def _split(params: ActionCostParams, x: jax.Array) -> tuple[jax.Array, jax.Array
 
 
 def action_features(params: ActionCostParams, actions: jax.Array) -> jax.Array:
-    """``[..., m]`` ``(clip(a) / bound)^2``, bound the larger of ``|low|``, ``|high|``."""
+    """``[..., 1]`` the action's mean square ``mean_j (clip(a_j) / bound_j)^2``, with
+    ``bound_j`` the larger of ``|low_j|``, ``|high_j|`` (in ``[0, 1]``)."""
     bound = jnp.maximum(jnp.maximum(jnp.abs(params.low), jnp.abs(params.high)), 1e-8)
-    return (jnp.clip(actions, params.low, params.high) / bound) ** 2
+    e = (jnp.clip(actions, params.low, params.high) / bound) ** 2
+    return e.mean(-1, keepdims=True)
 
 
 def features(params: ActionCostParams, x: jax.Array) -> jax.Array:
-    """``[..., F + m]``: the base's features of the state, then the action's."""
+    """``[..., F + 1]``: the base's features of the state, then the action's."""
     s, a = _split(params, x)
     phi = _family(params.base).features(params.base, s)
     return jnp.concatenate([phi, action_features(params, a)], -1)
 
 
 def reward(params: ActionCostParams, x: jax.Array) -> jax.Array:
-    """``[...]`` ``R_base(s) + weights . (a / bound)^2`` of ``[..., d + m]`` inputs."""
+    """``[...]`` ``R_base(s) + v e(a)`` of ``[..., d + m]`` inputs."""
     s, a = _split(params, x)
     return (_family(params.base).reward(params.base, s)
             + action_features(params, a) @ params.weights)
@@ -114,7 +119,7 @@ def _mask_grads(grads: ActionCostParams, hp) -> ActionCostParams:
 
 
 def _penalties(params: ActionCostParams, init: ActionCostParams, hp):
-    """The base's penalties and ``l2 ||v||^2``."""
+    """The base's penalties and ``l2 v^2``."""
     base = _family(params.base).penalties(params.base, init.base, hp)
     return (*base, hp.l2 * jnp.sum(params.weights**2))
 
@@ -124,21 +129,21 @@ def _project(params: ActionCostParams, init: ActionCostParams, hp) -> ActionCost
 
 
 def _report(params: ActionCostParams) -> dict:
-    return {**_family(params.base).report(params.base), "action_weights": params.weights}
+    return {**_family(params.base).report(params.base), "action_weight": params.weights[0]}
 
 
 def _meta(params: ActionCostParams) -> dict:
     base = _family(params.base)
     return {**base.meta(params.base), "base": base.name,
-            "action_dim": int(jnp.shape(params.weights)[-1])}
+            "action_dim": int(jnp.shape(params.low)[-1])}
 
 
 def _template(meta: dict) -> ActionCostParams:
     from jaxirl.families import get_family
 
-    m = int(meta["action_dim"])
-    zeros = jnp.zeros((m,), jnp.float32)
-    return ActionCostParams(get_family(meta["base"]).template(meta), zeros, zeros, zeros)
+    zeros = jnp.zeros((int(meta["action_dim"]),), jnp.float32)
+    return ActionCostParams(get_family(meta["base"]).template(meta),
+                            jnp.zeros((1,), jnp.float32), zeros, zeros)
 
 
 ACTION_COST = RewardFamily(
