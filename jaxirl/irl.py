@@ -222,8 +222,7 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
         hp, params = state.hparams, state.reward_params
         expert = as_expert(expert)
         expert_obs = family.inputs(expert.obs, expert.actions)
-        expert_live = expert.live
-        expert_live = jnp.where(hp.absorbing > 0, expert_live, 1.0)
+        expert_live = jnp.where(hp.absorbing > 0, expert.live, 1.0)
         key, k_roll = jax.random.split(state.key)
         ppo_state, ppo_metrics = ppo_train(state.ppo_state, params)
         traj = jax.lax.stop_gradient(roll(ppo_state, k_roll))

@@ -124,17 +124,24 @@ def bandit_standardiser(cfg, units):
     return units if geometry.GEOMETRIES[cfg.geometry].bandit_in_units else None
 
 
+def reward_family(cfg, family: RewardFamily) -> RewardFamily:
+    """The family of ``cfg``'s reward: ``family`` (a reward of states), or with
+    ``cfg.action_cost`` it plus a learned cost of the action (``ACTION_COST``)."""
+    return ACTION_COST if cfg.action_cost else family
+
+
 def reward_model(cfg, family: RewardFamily, params, data: RunData
                  ) -> tuple[RewardFamily, Any]:
-    """``(family, params)`` of ``cfg``'s reward: ``family``'s own, or with
-    ``cfg.action_cost`` the state reward ``params`` plus a learned quadratic cost of
-    the action (``families.action_cost``; weight 0 at first), bounded as the
-    environment's actions are. Continuous actions only (``check_action_cost``)."""
+    """``(reward_family(cfg, family), params)``: with ``cfg.action_cost`` the state
+    reward ``params`` plus a quadratic cost of the action (``families.action_cost``;
+    weight 0 at first), bounded as the environment's actions are. Continuous actions
+    only (``check_action_cost``)."""
     if not cfg.action_cost:
         return family, params
     m = data.expert.actions.shape[-1]
     lo, hi = cfg.spec.action_bounds
-    return ACTION_COST, with_action_cost(params, np.full(m, lo), np.full(m, hi))
+    return (reward_family(cfg, family),
+            with_action_cost(params, np.full(m, lo), np.full(m, hi)))
 
 
 def check_action_cost(cfg, data: RunData) -> None:

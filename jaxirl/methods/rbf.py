@@ -152,7 +152,7 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     bres = bandit.select_k(data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
                            standardiser=pipeline.bandit_standardiser(rc, units))
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
-    machine = pipeline.make_machine(rc, pipeline.reward_model(rc, RBF, None, data)[0])
+    machine = pipeline.make_machine(rc, pipeline.reward_family(rc, RBF))
     confs = configurations(scfg)
     bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
