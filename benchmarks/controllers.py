@@ -1,8 +1,8 @@
 """Demonstrations from hand-written controllers that are not the spec's own.
 
     python benchmarks/controllers.py [--controllers linear,lookahead,switching]
-        [--geometries expert,relevance] [--seeds 0,1,2] [--eval-episodes 100]
-        [--out runs/controllers] [--json FILE]
+        [--geometries expert,relevance] [--seeds 0,1,2] [--fresh-epochs default,10]
+        [--eval-episodes 100] [--out runs/controllers] [--json FILE]
 
 seals/CartPole-v0 with three balancing controllers of other gains and other structure
 than the spec's ``state_feedback`` (``theta + 0.5 theta_dot + 0.01 x_dot > 0``):
@@ -14,9 +14,10 @@ than the spec's ``state_feedback`` (``theta + 0.5 theta_dot + 0.01 x_dot > 0``):
   out it pushes toward the side the pole leans to.
 
 Each controller records the spec's 10 x 500-step demonstrations (seed 0, gymnasium);
-then one default ``python -m jaxirl.train --demos FILE --geometry G --seed S`` per
-geometry and seed (finished runs reused). The figure is the fresh policy's return on
-the learned reward as a share of the demonstrator's, every seed.
+then one default ``python -m jaxirl.train --demos FILE --geometry G --seed S
+[--fresh-epochs F]`` per geometry, fresh budget (``default``: the run's own epochs) and
+seed (finished runs reused). The figure is the fresh policy's return on the learned
+reward as a share of the demonstrator's, every seed.
 """
 
 from __future__ import annotations
@@ -77,6 +78,8 @@ def main(argv=None) -> int:
     p.add_argument("--controllers", default=",".join(CONTROLLERS))
     p.add_argument("--geometries", default="expert,relevance")
     p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--fresh-epochs", default="default",
+                   help="fresh budgets, comma-separated: default or a number of epochs")
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--out", default=os.path.join("runs", "controllers"))
     p.add_argument("--json")
@@ -84,24 +87,30 @@ def main(argv=None) -> int:
     results = []
     for name in a.controllers.split(","):
         path, demo_return = demos_file(a.out, name)
-        for g in a.geometries.split(","):
+        for g, fresh in ((g, f) for g in a.geometries.split(",")
+                         for f in a.fresh_epochs.split(",")):
+            fresh_epochs = None if fresh == "default" else int(fresh)
+            extra = [] if fresh_epochs is None else ["--fresh-epochs", str(fresh_epochs)]
             rets = []
             for s in (int(x) for x in a.seeds.split(",")):
-                run_dir = os.path.join(a.out, f"{name}-{g}-s{s}")
+                tag = "" if fresh_epochs is None else f"-f{fresh_epochs}"
+                run_dir = os.path.join(a.out, f"{name}-{g}{tag}-s{s}")
                 row = os.path.join(run_dir, "table_row.json")
                 if not os.path.exists(row):
                     subprocess.run(
                         [sys.executable, "-m", "jaxirl.train", "--env", ENV, "--demos",
                          path, "--geometry", g, "--seed", str(s), "--quiet",
-                         "--eval-episodes", str(a.eval_episodes), "--out", run_dir],
+                         "--eval-episodes", str(a.eval_episodes), "--out", run_dir,
+                         *extra],
                         cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
                 with open(row) as f:
                     rets.append(json.load(f)["returns"]["learned_reward_policy"]["mean"])
             share = [r / demo_return for r in rets]
             results.append({"controller": name, "demonstrator_return": demo_return,
-                            "geometry": g, "fresh_policy_returns": rets,
+                            "geometry": g, "fresh_epochs": fresh_epochs,
+                            "fresh_policy_returns": rets,
                             "share_of_demonstrator": share, "worst": min(share)})
-            print(f"{name:10s} ({demo_return:6.1f}) {g:9s} "
+            print(f"{name:10s} ({demo_return:6.1f}) {g:9s} {fresh:>7s} "
                   + " ".join(f"{r:6.1f}" for r in rets) + f"  worst {min(share):.0%}",
                   flush=True)
     if a.json:

@@ -258,14 +258,17 @@ def controllers_page(src: Source, page_dir: str) -> str:
     for r in src.rec["results"]:
         demo = r["demonstrator_return"]
         share = [x / demo for x in r["fresh_policy_returns"]]
-        out.append([r["controller"], r["geometry"], num(demo, 1),
+        fresh = r.get("fresh_epochs")
+        out.append([r["controller"], r["geometry"],
+                    "the run's" if fresh is None else str(fresh), num(demo, 1),
                     ", ".join(num(x, 1) for x in r["fresh_policy_returns"]),
                     mean_std(share, 3), worst(share, 3)])
     return (
         f"## Other controllers' demonstrations ({src.rec.get('env', '?')})\n\n"
         "The fresh policy's return on the learned reward for each seed, and as a "
-        "share of the demonstrator's return (mean ± std over seeds, worst seed).\n\n"
-        + table(["controller", "geometry", "demonstrator return",
+        "share of the demonstrator's return (mean ± std over seeds, worst seed); its "
+        "budget in epochs (`--fresh-epochs`; the run's: as many as the IRL run's).\n\n"
+        + table(["controller", "geometry", "fresh epochs", "demonstrator return",
                  "fresh policy, each seed", "share of demonstrator", "worst seed"], out)
         + "\n" + src.note(page_dir)
     )

@@ -58,6 +58,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       "jaxirl.families.action_cost), for tasks that charge for the action")
     a("--epochs", type=int, help="IRL epochs (default: the environment's, times the "
       "method's epoch scale: twice for gail and airl)")
+    a("--fresh-epochs", type=int, help="epochs of --ppo-updates each that a fresh "
+      "policy, the one that scores a learned reward, and each control trains "
+      "(default: --epochs, the IRL run's own budget)")
     a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started; "
       "default: the environment's)")
     a("--rollout-envs", type=int, default=32, help="environments of each epoch's "

@@ -398,7 +398,8 @@ def train_fresh(
     keys: Sequence[Any] | None = None,
     callbacks: Sequence[EpochCallback] = (),
 ):
-    """Fresh policies trained ``cfg.epochs`` on fixed rewards (stacked, on the host).
+    """Fresh policies trained ``cfg.fresh_budget`` epochs (``--fresh-epochs``, else the
+    run's ``epochs``) on fixed rewards (stacked, on the host).
 
     The IRL step itself with ``frozen`` hyperparameters, so it shares the IRL run's
     compilation. Configuration ``i`` starts from ``run_keys(seeds[i]).fresh`` unless
@@ -412,6 +413,6 @@ def train_fresh(
     rewards = jax.device_get(rewards)  # rows sliced on the host (no program a leaf)
     states = stack([machine.init(k, index(rewards, i), hp) for i, k in enumerate(keys)])
     final, _ = run_epochs(
-        machine.irl.step, states, expert_obs, cfg.epochs, chunk_size, callbacks
+        machine.irl.step, states, expert_obs, cfg.fresh_budget, chunk_size, callbacks
     )
     return jax.block_until_ready(final)

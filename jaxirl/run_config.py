@@ -43,6 +43,7 @@ class RunConfig:
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
     epochs: int | None = None
+    fresh_epochs: int | None = None  # the fresh policies' and controls' (None: epochs)
     ppo_updates: int | None = None
     rollout_envs: int = 32
     lr: float = 1.0
@@ -87,6 +88,12 @@ class RunConfig:
         if cfg.cache_dir is None:
             cfg = dataclasses.replace(cfg, cache_dir=envs.cache_root())
         return dataclasses.replace(cfg, env=cfg.spec)  # resolved once: the spec travels
+
+    @property
+    def fresh_budget(self) -> int:
+        """Epochs of ``ppo_updates`` each that a fresh policy (and a control) trains on
+        a fixed reward: ``fresh_epochs``, else the run's ``epochs``."""
+        return int(self.fresh_epochs if self.fresh_epochs is not None else self.epochs)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(dataclasses.replace(self, env=self.spec.name))

@@ -123,3 +123,26 @@ def test_machine_init_is_one_program_with_the_eager_numbers():
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert (pipeline._policy_init(static.env_name, static.ppo)
             is pipeline._policy_init(static.env_name, static.ppo))
+
+
+
+def test_fresh_policies_train_the_fresh_budget(demo_file, tmp_path):
+    # --fresh-epochs sets how long a fresh policy trains on a fixed reward (the run's
+    # epochs by default); the IRL run's own epochs are unchanged
+    import dataclasses
+
+    from jaxirl import pipeline
+    from jaxirl.methods.rbf import RBF_METHOD
+    from jaxirl.run_config import RunConfig
+
+    cfg = RunConfig(env="CartPole-v1", demos=demo_file, k=2, epochs=2, ppo_updates=1,
+                    rollout_envs=2, out=str(tmp_path)).resolved()
+    assert cfg.fresh_budget == 2
+    data = pipeline.load_data(cfg)
+    s = RBF_METHOD.setup(cfg, data)
+    reward = pipeline.stack([s.state.reward_params])
+    for fresh, epochs in ((None, 2), (3, 3)):
+        c = dataclasses.replace(cfg, fresh_epochs=fresh)
+        assert c.fresh_budget == epochs
+        final = pipeline.train_fresh(s.machine, c, reward, [0], data.expert)
+        assert int(final.epoch[0]) == epochs

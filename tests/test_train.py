@@ -167,6 +167,7 @@ def _bad_pendulum_demos(tmp_path):
         ("missing", "no-such-file.npz"),
         ("env", "unknown environment 'NoSuchEnv-v0'"),
         ("coverage", "--coverage must be a finite number >= 0"),
+        ("fresh", "--fresh-epochs must be >= 1"),
     ],
 )
 def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, tmp_path):
@@ -184,6 +185,8 @@ def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, 
         args += ["--env", "NoSuchEnv-v0"]
     elif case == "coverage":
         args += ["--coverage", "-1"]
+    elif case == "fresh":
+        args += ["--fresh-epochs", "0"]
     proc = subprocess.run(
         [sys.executable, "-m", "jaxirl.train", *args], capture_output=True, text=True
     )

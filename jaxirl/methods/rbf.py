@@ -154,7 +154,8 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, pipeline.reward_family(rc, RBF))
     confs = configurations(scfg)
-    bar = tqdm(total=2 * rc.epochs, desc=f"sweep x{len(confs)}", disable=not progress)
+    bar = tqdm(total=rc.epochs + rc.fresh_budget, desc=f"sweep x{len(confs)}",
+               disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
         machine.irl.step, _init_states(scfg, machine, data, units), data.expert,

@@ -53,7 +53,7 @@ def sweep_seeds(method: Method, scfg, data, progress: bool, t0: float) -> SweepP
     ``python -m jaxirl.train --method`` trains and scores each seed."""
     mc, seeds = sweep_config(scfg, method), list(range(scfg.seeds))
     s = method.setup(mc, data, seeds)
-    fresh = mc.epochs if method.learned_reward is not None else 0
+    fresh = mc.fresh_budget if method.learned_reward is not None else 0
     bar = tqdm(total=mc.epochs + fresh, desc=f"{method.name} x{len(seeds)}",
                disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
