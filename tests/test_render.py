@@ -240,8 +240,13 @@ OTHERS = {
         {"benchmark": "controllers", "env": "seals/CartPole-v0", "results": [
             {"controller": "linear", "geometry": "expert", "demonstrator_return": 400.0,
              "fresh_policy_returns": [400.0, 200.0], "share_of_demonstrator": [1, 0.5],
-             "worst": 0.5}]},
-        ["| linear | expert | 400.0 | 400.0, 200.0 | 0.750 ± 0.250 | 0.500 |"],
+             "worst": 0.5},
+            {"controller": "linear", "geometry": "expert", "demonstrator_return": 400.0,
+             "fresh_epochs": 10, "fresh_policy_returns": [400.0, 400.0],
+             "share_of_demonstrator": [1, 1], "worst": 1}]},
+        # a file of before the budget column: the run's own budget
+        ["| linear | expert | the run's | 400.0 | 400.0, 200.0 | 0.750 ± 0.250 | 0.500 |",
+         "| linear | expert | 10 | 400.0 | 400.0, 400.0 | 1.000 ± 0.000 | 1.000 |"],
         "results.md"),
     "dimension.json": (
         {"benchmark": "dimension", "eval_episodes": 100, "epoch_cost_s": {"16": 0.2,
