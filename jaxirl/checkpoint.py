@@ -19,7 +19,6 @@ from flax import serialization
 
 from jaxirl.errors import UserError
 from jaxirl.families import family_of, get_family
-from jaxirl.families.base import states_only
 from jaxirl.reward import reward
 
 
@@ -156,12 +155,9 @@ def load_reward(run_dir: str | os.PathLike):
       needs them.
     """
     params = load_reward_params(run_dir)
-    family = family_of(params)
+    inputs = family_of(params).inputs
 
     def reward_fn(obs, actions=None):
-        if actions is None and family.inputs is not states_only:
-            raise ValueError(f"the reward in {run_dir} is one of states and actions: "
-                             "call it with reward_fn(obs, actions)")
-        return reward(params, family.inputs(obs, actions))
+        return reward(params, inputs(obs, actions))
 
     return reward_fn

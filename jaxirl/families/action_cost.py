@@ -65,7 +65,15 @@ def _state_dim(params: ActionCostParams) -> int:
 
 
 def inputs(obs: jax.Array, action: jax.Array) -> jax.Array:
-    """``[..., d + m]``: raw states and continuous actions, side by side."""
+    """``[..., d + m]``: raw states and continuous actions, side by side.
+
+    Raises:
+      ValueError: without actions (a reward of states and actions needs them).
+    """
+    if action is None:
+        raise ValueError("a reward of states and actions needs the actions: call it "
+                         "on inputs(obs, actions) (jaxirl.load_reward: "
+                         "reward_fn(obs, actions))")
     action = jnp.asarray(action, jnp.float32)
     return jnp.concatenate([obs, action.reshape(obs.shape[:-1] + (-1,))], -1)
 

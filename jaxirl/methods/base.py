@@ -82,7 +82,7 @@ def check_counts(cfg, data=None, sweep=None, extra: tuple[str, ...] = ()) -> Non
     for name in ("epochs", "ppo_updates", "eval_episodes", "rollout_envs", *extra):
         if int(getattr(cfg, name)) < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1")
-    if getattr(cfg, "fresh_epochs", None) is not None and int(cfg.fresh_epochs) < 1:
+    if cfg.fresh_epochs is not None and int(cfg.fresh_epochs) < 1:
         raise UserError("--fresh-epochs must be >= 1")
 
 
