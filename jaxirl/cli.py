@@ -44,8 +44,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       help="the reward's standardised units are at least this fraction of the spread "
       "of the environment's start states, per coordinate (a very steady "
       "demonstrator otherwise gives a needle of a reward; 0: the expert's own std; "
-      "default: the environment's, 1 on the CartPoles, 0 elsewhere; --geometry "
-      "expert only)")
+      "default: inferred, 1 where kernels in the expert's own units leave the median "
+      "start state more than two widths from every centre, else 0; see "
+      "jaxirl.geometry; --geometry expert only)")
     a("--geometry", default="expert", choices=tuple(GEOMETRIES),
       help="the units the reward's kernels measure distance in: expert, the "
       "expert's std (with --scale-floor); relevance, inferred from the "

@@ -46,14 +46,15 @@ expert holding its goal), the median heuristic and the resting cluster's width s
 to a needle of a reward that a fresh PPO never finds. ``coverage=0`` gives the raw
 definitions above.
 
-Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default the
-environment's ``IRLDefaults.scale_floor``): the standardiser's per-coordinate std is
+Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, by default inferred
+by ``jaxirl.geometry.inferred_floor``): the standardiser's per-coordinate std is
 raised to at least ``scale_floor`` times the std of the environment's start states. A
 very steady demonstrator (a hand-written CartPole controller holds the pole far closer
 to upright than CartPole's start states scatter it) otherwise makes kernels so narrow
 in that coordinate that a fresh learner finds no reward to climb (CHANGELOG.md, "The
-scale floor"). Not a default for every environment: where the expert converges from a
-wide start (a regulation task), the floor blurs the goal it converged to.
+scale floor"). Not for every run: where the expert converges from a wide start (a
+regulation task), the floor blurs the goal it converged to; the inferred floor applies
+only where the expert's own units leave the start states dark.
 
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
