@@ -145,9 +145,6 @@ def _head(row: dict) -> str:
     if row.get("width_method") is not None:
         head += (f" ({row['width_method']})  K={row['k']} ({row['k_source']})"
                  f"  silhouette={_num(row['silhouette'])}")
-    if row.get("scale_floor") is not None:
-        how = " (inferred)" if row.get("start_light") is not None else ""
-        head += f"  scale floor={row['scale_floor']:g}{how}"
     if row.get("final_gap") is not None:
         head += f"  final gap={_num(row['final_gap'])}"
     return f"{head}  (scored: {row['scored_policy']})"

@@ -112,17 +112,16 @@ def _as_jax(actions: np.ndarray) -> np.ndarray:
                           else np.float32)
 
 
-def reward_units(cfg, expert_obs: np.ndarray, k: int) -> geometry.Units:
-    """The units of an RBF reward of ``k`` centres under ``cfg.geometry``
-    (``jaxirl.geometry``): its standardiser (None: the expert's own) and what the
-    run's row records of it."""
-    return geometry.GEOMETRIES[cfg.geometry].units(cfg, expert_obs, k)
+def reward_standardiser(cfg, expert_obs: np.ndarray):
+    """The RBF reward's standardiser under ``cfg.geometry`` (``jaxirl.geometry``);
+    None: the expert's own."""
+    return geometry.GEOMETRIES[cfg.geometry].units(cfg, expert_obs)
 
 
-def bandit_standardiser(cfg, expert_obs: np.ndarray):
-    """The units the bandit clusters in under ``cfg.geometry`` (None: the expert's
-    own)."""
-    return geometry.GEOMETRIES[cfg.geometry].bandit_units(cfg, expert_obs)
+def bandit_standardiser(cfg, units):
+    """The units the bandit clusters in: the reward's ``units`` where the geometry
+    says so, else None (the expert's own)."""
+    return units if geometry.GEOMETRIES[cfg.geometry].bandit_in_units else None
 
 
 def reward_family(cfg, family: RewardFamily) -> RewardFamily:

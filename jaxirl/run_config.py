@@ -39,7 +39,7 @@ class RunConfig:
     bandit_trials: int | None = None
     width_method: str = "learned"
     coverage: float = 0.5
-    scale_floor: float | None = None  # None: inferred (jaxirl.geometry.inferred_floor)
+    scale_floor: float = 1.0  # units >= this x the start states' spread (geometry)
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
     epochs: int | None = None

@@ -46,15 +46,14 @@ expert holding its goal), the median heuristic and the resting cluster's width s
 to a needle of a reward that a fresh PPO never finds. ``coverage=0`` gives the raw
 definitions above.
 
-Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, by default inferred
-by ``jaxirl.geometry.inferred_floor``): the standardiser's per-coordinate std is
-raised to at least ``scale_floor`` times the std of the environment's start states. A
-very steady demonstrator (a hand-written CartPole controller holds the pole far closer
-to upright than CartPole's start states scatter it) otherwise makes kernels so narrow
-in that coordinate that a fresh learner finds no reward to climb (CHANGELOG.md, "The
-scale floor"). Not for every run: where the expert converges from a wide start (a
-regulation task), the floor blurs the goal it converged to; the inferred floor applies
-only where the expert's own units leave the start states dark.
+Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default 1): the
+standardiser's per-coordinate std is raised to at least ``scale_floor`` times the std
+of the environment's start states. A very steady demonstrator (a hand-written CartPole
+controller holds the pole far closer to upright than CartPole's start states scatter
+it) otherwise makes kernels so narrow in that coordinate that a fresh learner finds no
+reward to climb (CHANGELOG.md, "The scale floor"). A coordinate the reset does not
+randomise keeps its proportion to the others (scaled by their median factor): floored
+alone, a regulation task's position would shrink against its velocity.
 
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
@@ -238,13 +237,23 @@ def _padded_params(
 def floored_standardiser(states: np.ndarray, floor_std: np.ndarray) -> Standardiser:
     """The expert standardiser with each std raised to at least ``floor_std [d]``.
 
-    Equal to ``fit_standardiser(states)`` wherever the expert's own std is larger.
+    Equal to ``fit_standardiser(states)`` wherever the expert's own std is larger. A
+    coordinate whose floor is 0 (one the reset does not randomise, a velocity that
+    starts at rest) has no spread of its own to be floored at: its std is scaled by
+    the median factor ``max(std_j, floor_j) / std_j`` of the others, so the floor does
+    not shrink it against them (a point mass whose position is floored and whose
+    velocity is not would be rewarded for standing still anywhere).
     """
     fit = fit_standardiser(states)
     floor = np.asarray(floor_std, np.float64)
     if floor.shape != fit.std.shape or not np.all(np.isfinite(floor)):
         raise UserError(f"floor_std must be finite, shape {fit.std.shape}; got {floor.shape}")
-    return fit._replace(std=np.maximum(fit.std, floor))
+    std = np.maximum(fit.std, floor)
+    drawn = floor > 0
+    if drawn.any() and not drawn.all():
+        scale = np.median(std[drawn] / fit.std[drawn])
+        std = np.where(drawn, std, fit.std * scale)
+    return fit._replace(std=std)
 
 
 def init_rbf_info(

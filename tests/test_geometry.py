@@ -9,17 +9,14 @@ from scipy.stats import ks_2samp
 import envs
 from jaxirl.errors import UserError
 from jaxirl.geometry import (
-    DARK,
     DROPPED_STD,
     GEOMETRIES,
     RELEVANCE_FLOOR,
     ks_statistics,
     relevance,
     relevance_standardiser,
-    start_light,
 )
 from jaxirl.run_config import RunConfig
-from jaxirl.widths import init_rbf
 
 
 def test_ks_statistics_is_scipys() -> None:
@@ -96,57 +93,15 @@ def test_bad_start_states_are_a_user_error() -> None:
 
 def test_the_expert_geometry_is_the_scale_floor() -> None:
     """``expert`` with a floor is ``floored_standardiser`` on the start states' spread;
-    with a floor of 0, None (the expert's own)."""
+    without one, None (the expert's own)."""
     rng = np.random.default_rng(5)
     obs = rng.normal(0, 0.001, size=(300, 4))
-    cfg = RunConfig(env="seals/CartPole-v0", scale_floor=1.0).resolved()
-    units = GEOMETRIES["expert"].units(cfg, obs, 3)
-    np.testing.assert_allclose(units.standardiser.std,
-                               np.maximum(obs.std(0), envs.start_obs_std(cfg.env)))
-    assert units.info == {"scale_floor": 1.0}
-    off = RunConfig(env="Pendulum-v1", scale_floor=0.0).resolved()
-    assert GEOMETRIES["expert"].units(off, obs[:, :3], 3).standardiser is None
-    rel = GEOMETRIES["relevance"].units(cfg, obs, 3).standardiser.std
+    cfg = RunConfig(env="seals/CartPole-v0").resolved()
+    std = GEOMETRIES["expert"].units(cfg, obs).std
+    np.testing.assert_allclose(std, np.maximum(obs.std(0), envs.start_obs_std(cfg.env)))
+    off = RunConfig(env="seals/CartPole-v0", scale_floor=0.0).resolved()
+    assert GEOMETRIES["expert"].units(off, obs) is None
+    wide = rng.normal(0, 1.0, size=(300, 4))  # the floor raises nothing: the expert's own
+    assert GEOMETRIES["expert"].units(cfg, wide) is None
+    rel = GEOMETRIES["relevance"].units(cfg, obs).std
     assert np.all(rel >= envs.start_obs_std(cfg.env))
-
-
-def test_the_inferred_floor_lights_the_start_states() -> None:
-    """Without a given floor, ``expert`` floors the units where its kernels in the
-    expert's own units leave the median start state dark, and only there: a
-    demonstrator ten times steadier than CartPole's start states gets units as wide as
-    the start states; one whose states spread as the start states do keeps its own.
-    (As a CartPole controller's: steady in the pole's angle, wider in the rest.)"""
-    cfg = RunConfig(env="CartPole-v1").resolved()
-    start = envs.start_obs(cfg.env)
-    rng = np.random.default_rng(6)
-    steady = rng.normal(0, start.std(0) * [5.0, 5.0, 0.1, 5.0], size=(500, 4))
-    units = GEOMETRIES["expert"].units(cfg, steady, 3)
-    assert units.info["scale_floor"] == 1.0 and units.info["start_light"] < DARK
-    np.testing.assert_allclose(units.standardiser.std,
-                               np.maximum(steady.std(0), start.std(0)))
-    init = init_rbf(steady, 3, cfg.width_method, cfg.seed, coverage=cfg.coverage,
-                    standardiser=units.standardiser)
-    assert start_light(init, start) > DARK  # the floor's units light them
-    spread = rng.uniform(-0.05, 0.05, size=(500, 4))
-    units = GEOMETRIES["expert"].units(cfg, spread, 3)
-    assert units.standardiser is None
-    assert units.info["scale_floor"] == 0.0 and units.info["start_light"] > DARK
-
-
-def test_the_inferred_floor_of_two_scripted_demonstrators() -> None:
-    """The two tasks one floor could not serve: a steady CartPole controller (floored)
-    and the point mass of examples/custom_env.py, whose expert converges from a wide
-    start (its own units)."""
-    import os
-    import sys
-
-    from jaxirl import pipeline
-
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-    import custom_env
-
-    for env, floor in (("seals/CartPole-v0", 1.0), (custom_env.SPEC, 0.0)):
-        cfg = RunConfig(env=env, demonstrator="scripted").resolved()
-        data = pipeline.load_data(cfg, log=lambda *_: None)
-        units = GEOMETRIES["expert"].units(cfg, data.fit_obs, 3)
-        assert units.info["scale_floor"] == floor, (env, units.info)

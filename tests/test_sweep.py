@@ -1,6 +1,5 @@
 """Sweeps: one vmapped step over stacked configurations, sharded over devices."""
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -62,15 +61,10 @@ def test_chunked_sweep_equals_whole(small_sweep, chunk_size):
     rc = cfg.run
     expert = pipeline.load_data(rc).expert_obs
     machine = pipeline.make_machine(rc, RBF)
-
-    def std(m, k, s):  # the units a run of that configuration has
-        run = dataclasses.replace(rc, width_method=m, seed=s)
-        return pipeline.reward_units(run, expert, k).standardiser
-
+    std = pipeline.reward_standardiser(rc, expert)
     states = pipeline.stack([
         machine.irl.init(run_keys(s).irl,
-                         widths.init_rbf(expert, k, m, s, k_max=3,
-                                         standardiser=std(m, k, s)),
+                         widths.init_rbf(expert, k, m, s, k_max=3, standardiser=std),
                          pipeline.run_hparams(rc, m == "learned"))
         for m, k, s in runs.configurations(cfg)
     ])

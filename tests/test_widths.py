@@ -305,13 +305,32 @@ def test_scale_floor_raises_only_the_narrow_coordinates() -> None:
                                rtol=0.05)
 
 
-def test_no_spec_sets_the_scale_floor() -> None:
-    # The floor is the run's (inferred, jaxirl.geometry), not a field of a spec: every
-    # environment resolves to None (inferred), and an explicit value wins.
+def test_one_scale_floor_everywhere() -> None:
+    # The floor is the run's, 1 unless given, not a field of a spec.
     import envs
     from jaxirl.run_config import RunConfig
 
     assert "scale_floor" not in {f.name for f in dataclasses.fields(envs.IRLDefaults)}
-    for name in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1"):
-        assert RunConfig(env=name).resolved().scale_floor is None
+    for name in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1", "reach/d8"):
+        assert RunConfig(env=name).resolved().scale_floor == 1.0
     assert RunConfig(env="CartPole-v1", scale_floor=0.0).resolved().scale_floor == 0.0
+
+
+def test_a_coordinate_the_reset_does_not_draw_keeps_its_proportion() -> None:
+    # examples/custom_env.py's point mass: x drawn in [-1, 1] (std 0.58), v = 0 at
+    # reset. Its demonstrator's x (std 0.19) is floored 3 times wider; v, which has no
+    # spread of its own to be floored at, is scaled by the same factor, so the floor
+    # does not shrink the position against the velocity (floored alone, the fresh
+    # policy fell from 1.01 to 0.81: it was paid for standing still anywhere).
+    from jaxirl.widths import fit_standardiser, floored_standardiser
+
+    rng = np.random.default_rng(1)
+    x = np.c_[rng.normal(0, 0.19, 400), rng.normal(0, 0.12, 400)]
+    own = fit_standardiser(x).std
+    fl = floored_standardiser(x, np.array([0.58, 0.0])).std
+    assert fl[0] == 0.58
+    np.testing.assert_allclose(fl[1] / own[1], 0.58 / own[0], rtol=1e-12)
+    # every coordinate drawn, or none floored: the plain floor
+    both = floored_standardiser(x, np.array([0.58, 0.01])).std
+    np.testing.assert_array_equal(both, np.maximum(own, [0.58, 0.01]))
+    np.testing.assert_array_equal(floored_standardiser(x, np.zeros(2)).std, own)

@@ -11,7 +11,6 @@ and ``Hparams``, seed ``s`` the numbers of a run with that seed.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import time
 
@@ -37,7 +36,7 @@ def check(cfg, data=None, sweep=None) -> None:
                             f"{', '.join(widths.WIDTH_METHODS)}")
     if not 0.0 <= cfg.coverage < float("inf"):
         raise UserError(f"--coverage must be a finite number >= 0, got {cfg.coverage}")
-    if cfg.scale_floor is not None and not 0.0 <= cfg.scale_floor < float("inf"):
+    if not 0.0 <= cfg.scale_floor < float("inf"):
         raise UserError(
             f"--scale-floor must be a finite number >= 0, got {cfg.scale_floor}")
     if cfg.geometry not in GEOMETRIES:
@@ -56,13 +55,13 @@ def check(cfg, data=None, sweep=None) -> None:
             checks.check_k(k, n)
 
 
-def _choose_k(cfg, fit_obs, timings) -> tuple[int, str, float | None]:
+def _choose_k(cfg, fit_obs, timings, units) -> tuple[int, str, float | None]:
     """``(K, "given" | "bandit", silhouette)``; the bandit's history to bandit.json."""
     if cfg.k is not None:
         return int(cfg.k), "given", None
     t0 = time.perf_counter()
     res = bandit.select_k(fit_obs, cfg.k_candidates, cfg.bandit_trials, cfg.seed,
-                          standardiser=pipeline.bandit_standardiser(cfg, fit_obs))
+                          standardiser=pipeline.bandit_standardiser(cfg, units))
     timings["bandit_s"] = time.perf_counter() - t0
     checkpoint.atomic_write_json(os.path.join(cfg.out, "bandit.json"), res.to_dict())
     return int(res.best_k), "bandit", float(res.best_mean)
@@ -73,17 +72,17 @@ def setup(cfg, data, seeds=None) -> Setup:
     if seeds is not None:
         raise ValueError("rbf's sweep is K x width methods x seeds: use rbf.sweep")
     timings: dict[str, float] = {}
-    k, k_source, silhouette = _choose_k(cfg, data.fit_obs, timings)
-    units = pipeline.reward_units(cfg, data.fit_obs, k)
+    units = pipeline.reward_standardiser(cfg, data.fit_obs)
+    k, k_source, silhouette = _choose_k(cfg, data.fit_obs, timings, units)
     init = widths.init_rbf_info(
         data.fit_obs, k, cfg.width_method, cfg.seed, coverage=cfg.coverage,
-        standardiser=units.standardiser)
+        standardiser=units)
     family, params = pipeline.reward_model(cfg, RBF, init.params, data)
     machine = pipeline.make_machine(cfg, family)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
     state = machine.init(run_keys(cfg.seed).irl, params, hp)
     row = {"width_method": cfg.width_method, "k": k, "k_source": k_source,
-           "silhouette": silhouette, **units.info}
+           "silhouette": silhouette}
     return Setup(machine, state, data.expert, row, timings, init.widths)
 
 
@@ -108,22 +107,15 @@ def configurations(scfg) -> list[tuple[str, int, int]]:
             for s in range(scfg.seeds)]
 
 
-def _init_states(scfg, machine, data):
-    """Each configuration's initial state, in the units a run of it has (the
-    geometry's for its K, width method and seed)."""
+def _init_states(scfg, machine, data, std):
     rc, k_max = scfg.run, max(scfg.ks)
     shaped = "covariance" in scfg.width_methods  # one shape for every stacked state
-
-    def units(method, k, seed):
-        run = dataclasses.replace(rc, width_method=method, seed=seed)
-        return pipeline.reward_units(run, data.fit_obs, k).standardiser
-
     return stack([
         machine.init(
             run_keys(seed).irl,
             pipeline.reward_model(rc, RBF, widths.init_rbf(
                 data.fit_obs, k, method, seed, k_max=k_max, coverage=rc.coverage,
-                standardiser=units(method, k, seed), covariance=shaped), data)[1],
+                standardiser=std, covariance=shaped), data)[1],
             pipeline.run_hparams(rc, method == "learned"),
         )
         for method, k, seed in configurations(scfg)
@@ -156,8 +148,9 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     its rows, metrics, gap curves at the bandit's K and Table I's entries
     (``irl_wall_s`` from ``t0``, the sweep's start)."""
     rc = sweep_config(scfg, RBF_METHOD)
+    units = pipeline.reward_standardiser(rc, data.fit_obs)
     bres = bandit.select_k(data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
-                           standardiser=pipeline.bandit_standardiser(rc, data.fit_obs))
+                           standardiser=pipeline.bandit_standardiser(rc, units))
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))
     machine = pipeline.make_machine(rc, pipeline.reward_family(rc, RBF))
     confs = configurations(scfg)
@@ -165,7 +158,7 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
                disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
     final, metrics = pipeline.run_epochs(
-        machine.irl.step, _init_states(scfg, machine, data), data.expert,
+        machine.irl.step, _init_states(scfg, machine, data, units), data.expert,
         rc.epochs, scfg.chunk_size, [tick],
     )
     t_irl = time.perf_counter() - t0
