@@ -1,4 +1,4 @@
-"""Does the learned reward transfer whatever the demonstrator? (issue 13's study)
+"""Does the learned reward transfer whatever the demonstrator? (the demonstrator study)
 
     python benchmarks/robustness.py [--envs seals/CartPole-v0,Pendulum-v1]
         [--sources ppo,scripted,noisy-actions,sensor-noise,few-1,few-3]

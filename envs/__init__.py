@@ -106,7 +106,7 @@ def start_obs_std(env: str | EnvSpec, n: int = 1024, seed: int = 0) -> np.ndarra
     """``[d]`` float64 standard deviation of ``n`` start observations (``start_obs``).
 
     ``jaxirl``'s reward features are never narrower than a fraction of it
-    (``RunConfig.scale_floor``, ``jaxirl.geometry``). 0 in a coordinate the reset does not randomise.
+    (``RunConfig.scale_floor``). 0 in a coordinate the reset does not randomise.
     """
     return start_obs(env, n, seed).std(axis=0)
 

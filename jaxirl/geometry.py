@@ -5,10 +5,9 @@ states (where every fresh learner begins, ``envs.start_obs``), to the ``Standard
 that the centres, the widths and the features all use; the kernels are isotropic in its
 units, so it decides which coordinates a kernel resolves.
 
-``expert`` (the report's, the default): the expert's own mean and std, each std raised
-to at least ``scale_floor`` (default 1) times the spread of the start states, a
-coordinate the reset does not randomise scaled with the others
-(``jaxirl.widths.floored_standardiser``); 0 gives the expert's own units.
+``expert`` (the report's): the expert's own mean and std, each std raised to at least
+``scale_floor`` times the spread of the start states
+(``jaxirl.widths.floored_standardiser``; the floor a per-environment setting).
 
 ``relevance``: units from the data alone, nothing to set per environment::
 
@@ -89,13 +88,10 @@ def relevance_standardiser(expert: np.ndarray, start: np.ndarray) -> Standardise
 def expert_units(cfg, expert_obs: np.ndarray) -> Standardiser | None:
     """The ``expert`` geometry: the expert's std, each at least ``cfg.scale_floor``
     times the spread of the environment's start states; None (the expert's own,
-    fitted with the centres) for a floor of 0 or one that raises no coordinate."""
+    fitted with the centres) for a floor of 0."""
     if not cfg.scale_floor:
         return None
-    units = floored_standardiser(expert_obs, cfg.scale_floor * _start_std(cfg.spec))
-    if np.array_equal(units.std, fit_standardiser(expert_obs).std):
-        return None
-    return units
+    return floored_standardiser(expert_obs, cfg.scale_floor * _start_std(cfg.spec))
 
 
 def _start_std(spec) -> np.ndarray:

@@ -46,14 +46,18 @@ expert holding its goal), the median heuristic and the resting cluster's width s
 to a needle of a reward that a fresh PPO never finds. ``coverage=0`` gives the raw
 definitions above.
 
-Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default 1): the
-standardiser's per-coordinate std is raised to at least ``scale_floor`` times the std
-of the environment's start states. A very steady demonstrator (a hand-written CartPole
-controller holds the pole far closer to upright than CartPole's start states scatter
-it) otherwise makes kernels so narrow in that coordinate that a fresh learner finds no
-reward to climb (CHANGELOG.md, "The scale floor"). A coordinate the reset does not
-randomise keeps its proportion to the others (scaled by their median factor): floored
-alone, a regulation task's position would shrink against its velocity.
+Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default the
+environment's ``IRLDefaults.scale_floor``): the standardiser's per-coordinate std is
+raised to at least ``scale_floor`` times the std of the environment's start states. A
+very steady demonstrator (a hand-written CartPole controller holds the pole far closer
+to upright than CartPole's start states scatter it) otherwise makes kernels so narrow
+in that coordinate that a fresh learner finds no reward to climb (CHANGELOG.md, "The
+scale floor"). A coordinate the reset does not randomise keeps its proportion to the
+others (scaled by their median factor): floored alone, a regulation task's position
+would shrink against its velocity. Not a default for every environment: where the
+expert converges from a wide start while other coordinates stay as drawn (a target,
+a distractor), the floor shrinks the coordinates it raises against those
+(CHANGELOG.md).
 
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans
@@ -240,8 +244,8 @@ def floored_standardiser(states: np.ndarray, floor_std: np.ndarray) -> Standardi
     Equal to ``fit_standardiser(states)`` wherever the expert's own std is larger. A
     coordinate whose floor is 0 (one the reset does not randomise, a velocity that
     starts at rest) has no spread of its own to be floored at: its std is scaled by
-    the median factor ``max(std_j, floor_j) / std_j`` of the others, so the floor does
-    not shrink it against them (a point mass whose position is floored and whose
+    the median factor ``max(std_j, floor_j) / std_j`` of the others, so the floor widens
+    it with them instead of leaving it finer than they are (a point mass whose position is floored and whose
     velocity is not would be rewarded for standing still anywhere).
     """
     fit = fit_standardiser(states)

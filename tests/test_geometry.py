@@ -99,9 +99,6 @@ def test_the_expert_geometry_is_the_scale_floor() -> None:
     cfg = RunConfig(env="seals/CartPole-v0").resolved()
     std = GEOMETRIES["expert"].units(cfg, obs).std
     np.testing.assert_allclose(std, np.maximum(obs.std(0), envs.start_obs_std(cfg.env)))
-    off = RunConfig(env="seals/CartPole-v0", scale_floor=0.0).resolved()
-    assert GEOMETRIES["expert"].units(off, obs) is None
-    wide = rng.normal(0, 1.0, size=(300, 4))  # the floor raises nothing: the expert's own
-    assert GEOMETRIES["expert"].units(cfg, wide) is None
+    assert GEOMETRIES["expert"].units(RunConfig(env="Pendulum-v1").resolved(), obs) is None
     rel = GEOMETRIES["relevance"].units(cfg, obs).std
     assert np.all(rel >= envs.start_obs_std(cfg.env))

@@ -271,9 +271,9 @@ def test_input_errors_share_one_base():
 @pytest.mark.slow
 def test_a_scripted_demonstrator_on_seals_gives_a_reward_that_transfers(tmp_path):
     # The hand-written state-feedback controller (500, not PPO) holds the pole within
-    # a std of 0.0056 rad. With the start-state scale floor (the default) the learned
-    # reward trains a fresh PPO policy to 95% of it (without the floor: 76% on average over 5 seeds,
-    # 10% on the worst; CHANGELOG.md).
+    # a std of 0.0056 rad. With the start-state scale floor (the CartPoles' default)
+    # the learned reward trains a fresh PPO policy to 95% of it (without the floor: 76%
+    # on average over 5 seeds, 10% on the worst; CHANGELOG.md).
     from jaxirl import train
 
     out = tmp_path / "run"

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -305,15 +303,24 @@ def test_scale_floor_raises_only_the_narrow_coordinates() -> None:
                                rtol=0.05)
 
 
-def test_one_scale_floor_everywhere() -> None:
-    # The floor is the run's, 1 unless given, not a field of a spec.
-    import envs
+def test_scale_floor_default_is_the_environments() -> None:
+    # The CartPoles' spec sets the floor (a steady controller's demonstrations are
+    # narrower than CartPole's start states; README), every other environment leaves it
+    # off, and an explicit value wins either way.
+    from jaxirl import pipeline
     from jaxirl.run_config import RunConfig
 
-    assert "scale_floor" not in {f.name for f in dataclasses.fields(envs.IRLDefaults)}
-    for name in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1", "reach/d8"):
-        assert RunConfig(env=name).resolved().scale_floor == 1.0
+    assert RunConfig(env="CartPole-v1").resolved().scale_floor == 1.0
+    assert RunConfig(env="seals/CartPole-v0").resolved().scale_floor == 1.0
+    assert RunConfig(env="Pendulum-v1").resolved().scale_floor == 0.0
     assert RunConfig(env="CartPole-v1", scale_floor=0.0).resolved().scale_floor == 0.0
+    off = RunConfig(env="Pendulum-v1").resolved()
+    x = np.random.default_rng(0).normal(size=(50, 3))
+    assert pipeline.reward_standardiser(off, x) is None
+    on = RunConfig(env="CartPole-v1").resolved()
+    narrow = np.random.default_rng(0).normal(0, 1e-3, size=(50, 4))
+    std = pipeline.reward_standardiser(on, narrow).std
+    np.testing.assert_allclose(std, 0.05 / 3**0.5, rtol=0.05)
 
 
 def test_a_coordinate_the_reset_does_not_draw_keeps_its_proportion() -> None:
