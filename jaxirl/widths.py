@@ -244,19 +244,20 @@ def floored_standardiser(states: np.ndarray, floor_std: np.ndarray) -> Standardi
     Equal to ``fit_standardiser(states)`` wherever the expert's own std is larger. A
     coordinate whose floor is 0 (one the reset does not randomise, a velocity that
     starts at rest) has no spread of its own to be floored at: its std is scaled by
-    the median factor ``max(std_j, floor_j) / std_j`` of the others, so the floor widens
-    it with them instead of leaving it finer than they are (a point mass whose position is floored and whose
-    velocity is not would be rewarded for standing still anywhere).
+    the median factor ``max(std_j, floor_j) / std_j`` of the others, so the floor
+    widens it with them instead of leaving it finer than they are (a point mass whose
+    position is floored and whose velocity is not would be rewarded for standing still
+    anywhere).
     """
     fit = fit_standardiser(states)
     floor = np.asarray(floor_std, np.float64)
     if floor.shape != fit.std.shape or not np.all(np.isfinite(floor)):
         raise UserError(f"floor_std must be finite, shape {fit.std.shape}; got {floor.shape}")
     std = np.maximum(fit.std, floor)
-    drawn = floor > 0
-    if drawn.any() and not drawn.all():
-        scale = np.median(std[drawn] / fit.std[drawn])
-        std = np.where(drawn, std, fit.std * scale)
+    randomised = floor > 0
+    if randomised.any() and not randomised.all():
+        scale = np.median(std[randomised] / fit.std[randomised])
+        std = np.where(randomised, std, fit.std * scale)
     return fit._replace(std=std)
 
 
