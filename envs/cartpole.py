@@ -194,7 +194,7 @@ SPEC = EnvSpec(
     # The report's settings (its section 5).
     defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
         demo_episodes=10, demo_steps=200, k_candidates=(2, 3), bandit_trials=5,
-        epochs=5, ppo_updates=60, scale_floor=1.0,
+        epochs=5, ppo_updates=60,
     )),
     **_COMMON,
 )
@@ -207,7 +207,7 @@ SEALS_SPEC = EnvSpec(
     state_reward=upright_reward,
     defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
         demo_episodes=10, demo_steps=500, k_candidates=(2, 3), bandit_trials=5,
-        epochs=5, ppo_updates=60, scale_floor=1.0,
+        epochs=5, ppo_updates=60,
     )),
     **_COMMON,
 )

@@ -36,11 +36,6 @@ class IRLDefaults:
       bandit_trials: bandit pulls.
       epochs: IRL epochs.
       ppo_updates: warm-started PPO updates per IRL epoch.
-      scale_floor: the default ``--scale-floor``: the reward's standardised units are
-        at least this fraction of the spread of the start states (0: the expert's own
-        std; see ``jaxirl.widths.floored_standardiser``). Read by the ``expert``
-        geometry only; ``--geometry relevance`` sets nothing per environment
-        (``jaxirl.geometry``).
       adversarial_gamma: the PPO discount of GAIL and AIRL (``jaxirl.methods.
         adversarial_ppo``); None: the environment's, capped at 0.95 (imitation's
         tutorials). A task whose failure comes hundreds of steps after its cause (a
@@ -53,7 +48,6 @@ class IRLDefaults:
     bandit_trials: int
     epochs: int
     ppo_updates: int
-    scale_floor: float = 0.0
     adversarial_gamma: float | None = None
 
 

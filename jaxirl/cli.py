@@ -40,13 +40,13 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     a("--coverage", type=float, default=0.5,
       help="kernel widths are at least this fraction of the distance to the nearest "
       "other centre (0: the raw width methods; see jaxirl.widths)")
-    a("--scale-floor", type=float,
+    a("--scale-floor", type=float, default=1.0,
       help="the reward's standardised units are at least this fraction of the spread "
       "of the environment's start states, per coordinate (a very steady "
-      "demonstrator otherwise gives a needle of a reward; a coordinate the reset does "
-      "not randomise is scaled with the others; 0: the expert's own std; "
-      "default: the environment's, 1 on the CartPoles, 0 elsewhere; --geometry "
-      "expert only)")
+      "demonstrator otherwise gives a needle of a reward); a coordinate the reset "
+      "does not randomise, or that the expert leaves as it was drawn, is scaled with "
+      "the others; 0: the expert's own std (default: %(default)s; --geometry expert "
+      "only)")
     a("--geometry", default="expert", choices=tuple(GEOMETRIES),
       help="the units the reward's kernels measure distance in: expert, the "
       "expert's std (with --scale-floor); relevance, inferred from the "

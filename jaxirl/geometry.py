@@ -6,8 +6,12 @@ that the centres, the widths and the features all use; the kernels are isotropic
 units, so it decides which coordinates a kernel resolves.
 
 ``expert`` (the report's): the expert's own mean and std, each std raised to at least
-``scale_floor`` times the spread of the start states
-(``jaxirl.widths.floored_standardiser``; the floor a per-environment setting).
+``scale_floor`` (default 1) times the spread of the start states
+(``jaxirl.widths.floored_standardiser``). A coordinate the expert leaves as it was
+drawn at reset (``as_drawn``: its excess KS statistic, below, at most ``AS_DRAWN``; a
+target, a distractor) is not floored but scaled along with the floored ones, so that
+flooring the coordinates the expert controls does not shrink them against those it
+ignores.
 
 ``relevance``: units from the data alone, nothing to set per environment::
 
@@ -46,6 +50,7 @@ from jaxirl.widths import floored_standardiser
 
 RELEVANCE_FLOOR = 0.05
 DROPPED_STD = 1e6
+AS_DRAWN = 0.05
 
 
 def ks_statistics(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -61,11 +66,18 @@ def ks_statistics(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def relevance(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """``[d]`` relevance ``rho_j`` in [0, 1] of each coordinate (module docstring)."""
+def ks_excess(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """``[d]`` KS statistic of the expert's states against the start states, less that
+    of the expert's first half against its second half (its noise), at least 0: how far
+    the expert moves each coordinate from where the reset draws it."""
     half = len(expert) // 2
     noise = ks_statistics(expert[:half], expert[half:])
-    rho = np.maximum(ks_statistics(expert, start) - noise, 0.0)
+    return np.maximum(ks_statistics(expert, start) - noise, 0.0)
+
+
+def relevance(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """``[d]`` relevance ``rho_j`` in [0, 1] of each coordinate (module docstring)."""
+    rho = ks_excess(expert, start)
     top = rho.max()
     return rho / top if top > 0 else np.ones_like(rho)
 
@@ -74,10 +86,7 @@ def relevance_standardiser(expert: np.ndarray, start: np.ndarray) -> Standardise
     """The ``relevance`` geometry's standardiser of expert states ``[N, d]`` (in the
     order of their episodes) and start states ``[M, d]``."""
     x = np.asarray(expert, np.float64)
-    y = np.asarray(start, np.float64)
-    if y.ndim != 2 or y.shape[1] != x.shape[1] or not np.all(np.isfinite(y)):
-        raise UserError(f"start states must be finite, shape [M, {x.shape[1]}]; "
-                        f"got {y.shape}")
+    y = _checked_start(start, x.shape[1])
     fit = fit_standardiser(x)
     spread = np.maximum(x.std(0), y.std(0))
     std = spread / np.maximum(relevance(x, y), RELEVANCE_FLOOR)
@@ -87,15 +96,32 @@ def relevance_standardiser(expert: np.ndarray, start: np.ndarray) -> Standardise
 
 def expert_units(cfg, expert_obs: np.ndarray) -> Standardiser | None:
     """The ``expert`` geometry: the expert's std, each at least ``cfg.scale_floor``
-    times the spread of the environment's start states; None (the expert's own,
-    fitted with the centres) for a floor of 0."""
+    times the spread of the environment's start states, except where the expert
+    leaves a coordinate as drawn (module docstring); None (the expert's own, fitted
+    with the centres) for a floor of 0."""
     if not cfg.scale_floor:
         return None
-    return floored_standardiser(expert_obs, cfg.scale_floor * _start_std(cfg.spec))
+    return expert_standardiser(expert_obs, _start_obs(cfg.spec), cfg.scale_floor)
 
 
-def _start_std(spec) -> np.ndarray:
-    return _start_obs(spec).std(axis=0)
+def expert_standardiser(expert: np.ndarray, start: np.ndarray,
+                        floor: float = 1.0) -> Standardiser:
+    """The ``expert`` geometry's standardiser of expert states ``[N, d]`` (in the order
+    of their episodes) and start states ``[M, d]``: ``floored_standardiser`` at
+    ``floor`` times the start states' std, with a floor of 0 (scaled along with the
+    others) where the expert leaves a coordinate as drawn."""
+    x = np.asarray(expert, np.float64)
+    y = _checked_start(start, x.shape[1])
+    floor_std = floor * y.std(axis=0)
+    drawn = ks_excess(x, y) <= AS_DRAWN
+    return floored_standardiser(x, np.where(drawn, 0.0, floor_std))
+
+
+def _checked_start(start: np.ndarray, d: int) -> np.ndarray:
+    y = np.asarray(start, np.float64)
+    if y.ndim != 2 or y.shape[1] != d or not np.all(np.isfinite(y)):
+        raise UserError(f"start states must be finite, shape [M, {d}]; got {y.shape}")
+    return y
 
 
 def relevance_units(cfg, expert_obs: np.ndarray) -> Standardiser:

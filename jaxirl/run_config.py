@@ -39,7 +39,7 @@ class RunConfig:
     bandit_trials: int | None = None
     width_method: str = "learned"
     coverage: float = 0.5
-    scale_floor: float | None = None  # default: the environment's (IRLDefaults)
+    scale_floor: float = 1.0  # the expert geometry's floor (jaxirl.geometry)
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
     epochs: int | None = None
@@ -76,7 +76,6 @@ class RunConfig:
             "bandit_trials": d.bandit_trials,
             "epochs": d.epochs * method.epoch_scale,
             "ppo_updates": d.ppo_updates,
-            "scale_floor": d.scale_floor,
             "absorbing": self.spec.terminates,
         }
         cfg = dataclasses.replace(

@@ -46,18 +46,16 @@ expert holding its goal), the median heuristic and the resting cluster's width s
 to a needle of a reward that a fresh PPO never finds. ``coverage=0`` gives the raw
 definitions above.
 
-Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default the
-environment's ``IRLDefaults.scale_floor``): the standardiser's per-coordinate std is
+Scale floor (``floored_standardiser``; ``RunConfig.scale_floor``, default 1, read by
+``jaxirl.geometry``'s ``expert`` geometry): the standardiser's per-coordinate std is
 raised to at least ``scale_floor`` times the std of the environment's start states. A
 very steady demonstrator (a hand-written CartPole controller holds the pole far closer
 to upright than CartPole's start states scatter it) otherwise makes kernels so narrow
 in that coordinate that a fresh learner finds no reward to climb (CHANGELOG.md, "The
-scale floor"). A coordinate the reset does not randomise keeps its proportion to the
-others (scaled by their median factor): floored alone, a regulation task's position
-would shrink against its velocity. Not a default for every environment: where the
-expert converges from a wide start while other coordinates stay as drawn (a target,
-a distractor), the floor shrinks the coordinates it raises against those
-(CHANGELOG.md).
+scale floor"). A coordinate whose floor is 0 keeps its proportion to the others
+(scaled by their median factor): one the reset does not randomise (floored alone, a
+regulation task's position would shrink against its velocity), and one the expert
+leaves as it was drawn (a target, a distractor; ``jaxirl.geometry``).
 
 :func:`init_rbf` returns only the :class:`~jaxirl.reward.RBFParams`;
 :func:`init_rbf_info` returns an :class:`RBFInit` that also carries the KMeans

@@ -9,9 +9,12 @@ from scipy.stats import ks_2samp
 import envs
 from jaxirl.errors import UserError
 from jaxirl.geometry import (
+    AS_DRAWN,
     DROPPED_STD,
     GEOMETRIES,
     RELEVANCE_FLOOR,
+    expert_standardiser,
+    ks_excess,
     ks_statistics,
     relevance,
     relevance_standardiser,
@@ -99,6 +102,29 @@ def test_the_expert_geometry_is_the_scale_floor() -> None:
     cfg = RunConfig(env="seals/CartPole-v0").resolved()
     std = GEOMETRIES["expert"].units(cfg, obs).std
     np.testing.assert_allclose(std, np.maximum(obs.std(0), envs.start_obs_std(cfg.env)))
-    assert GEOMETRIES["expert"].units(RunConfig(env="Pendulum-v1").resolved(), obs) is None
+    off = RunConfig(env="Pendulum-v1", scale_floor=0.0).resolved()
+    assert GEOMETRIES["expert"].units(off, obs[:, :3]) is None
     rel = GEOMETRIES["relevance"].units(cfg, obs).std
     assert np.all(rel >= envs.start_obs_std(cfg.env))
+
+
+def test_the_floor_scales_coordinates_left_as_drawn_along() -> None:
+    """An expert that moves 2 of 12 coordinates to a goal (std 2.4 times narrower than
+    the start's) and leaves 10 as drawn: the 10 are not floored (they would shrink
+    against the 2 by that factor, and the kernels would resolve distractors the
+    reward ignores) but scaled by the same factor, so the proportions stay the
+    expert's own."""
+    rng = np.random.default_rng(1)
+    expert = _expert(rng, 20, 50, 2, 12)
+    start = rng.uniform(-1, 1, (1024, 12))
+    excess = ks_excess(expert, start)
+    assert excess[:2].min() > 0.5 and excess[2:].max() <= AS_DRAWN
+    own = expert.std(0)
+    std = expert_standardiser(expert, start).std
+    np.testing.assert_allclose(std[:2], start.std(0)[:2])  # floored
+    factor = np.median(std[:2] / own[:2])
+    assert factor > 2
+    np.testing.assert_allclose(std[2:], own[2:] * factor)  # scaled along
+    # without the rule the distractors' units would be narrower than the goal's
+    floored = np.maximum(own, start.std(0))
+    assert (floored[2:] / floored[:2].mean()).max() < (std[2:] / std[:2].mean()).min()

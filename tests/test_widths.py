@@ -303,18 +303,17 @@ def test_scale_floor_raises_only_the_narrow_coordinates() -> None:
                                rtol=0.05)
 
 
-def test_scale_floor_default_is_the_environments() -> None:
-    # The CartPoles' spec sets the floor (a steady controller's demonstrations are
-    # narrower than CartPole's start states; README), every other environment leaves it
-    # off, and an explicit value wins either way.
+def test_scale_floor_default_is_one_everywhere() -> None:
+    # No environment's spec sets the reward's geometry: the floor is 1 wherever the run
+    # is, an explicit value wins, and 0 gives the expert's own units.
+    import envs
     from jaxirl import pipeline
     from jaxirl.run_config import RunConfig
 
-    assert RunConfig(env="CartPole-v1").resolved().scale_floor == 1.0
-    assert RunConfig(env="seals/CartPole-v0").resolved().scale_floor == 1.0
-    assert RunConfig(env="Pendulum-v1").resolved().scale_floor == 0.0
-    assert RunConfig(env="CartPole-v1", scale_floor=0.0).resolved().scale_floor == 0.0
-    off = RunConfig(env="Pendulum-v1").resolved()
+    assert not hasattr(envs.IRLDefaults, "scale_floor")
+    for env in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1", "reach/d8-r2"):
+        assert RunConfig(env=env).resolved().scale_floor == 1.0
+    off = RunConfig(env="Pendulum-v1", scale_floor=0.0).resolved()
     x = np.random.default_rng(0).normal(size=(50, 3))
     assert pipeline.reward_standardiser(off, x) is None
     on = RunConfig(env="CartPole-v1").resolved()
