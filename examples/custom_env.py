@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 from brax.envs.base import Env, State  # noqa: E402
 from envs.episodes import evaluate_policy  # noqa: E402
 from jaxirl import runs  # noqa: E402
+from jaxirl.errors import USER_ERRORS  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
 
 
@@ -96,7 +97,7 @@ SPEC = envs.EnvSpec(
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="runs/custom-PointMass")
+    p.add_argument("--out", help="run directory (default: runs/custom-PointMass-s<seed>)")
     p.add_argument("--epochs", type=int, default=None)
     p.add_argument("--ppo-updates", type=int, default=None)
     p.add_argument("--eval-episodes", type=int, default=50)
@@ -106,7 +107,8 @@ def main(argv=None) -> dict:
     cfg = RunConfig(
         env=SPEC, demonstrator="scripted", epochs=args.epochs,
         ppo_updates=args.ppo_updates, eval_episodes=args.eval_episodes,
-        baseline=False, out=args.out, cache_dir=args.cache_dir, seed=args.seed,
+        baseline=False, out=args.out or f"runs/custom-PointMass-s{args.seed}",
+        cache_dir=args.cache_dir, seed=args.seed,
     ).resolved()
     row = runs.run(cfg, progress=False)
     r = row["returns"]
@@ -124,4 +126,8 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except USER_ERRORS as e:  # a bad input: one line; anything else keeps its traceback
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -7,11 +7,14 @@ units, so it decides which coordinates a kernel resolves.
 
 ``expert`` (the report's): the expert's own mean and std, each std raised to at least
 ``scale_floor`` (default 1) times the spread of the start states
-(``jaxirl.widths.floored_standardiser``). A coordinate the expert leaves as it was
-drawn at reset (``as_drawn``: its excess KS statistic, below, at most ``AS_DRAWN``; a
-target, a distractor) is not floored but scaled along with the floored ones, so that
-flooring the coordinates the expert controls does not shrink them against those it
-ignores.
+(``jaxirl.widths.floored_standardiser``). A coordinate the expert leaves as the reset
+drew it (``as_drawn``: a target, a distractor) is not floored but scaled along with the
+floored ones, so that flooring the coordinates the expert controls does not shrink them
+against those it ignores. As drawn means that the two-sample KS test at level
+``AS_DRAWN_ALPHA`` does not tell the expert's states from the start states, the
+expert's sample counted by its runs (stretches of consecutive equal values): a
+coordinate fixed within an episode has one run an episode, so its sample is as many
+draws as there are episodes, not steps.
 
 ``relevance``: units from the data alone, nothing to set per environment::
 
@@ -50,7 +53,7 @@ from jaxirl.widths import floored_standardiser
 
 RELEVANCE_FLOOR = 0.05
 DROPPED_STD = 1e6
-AS_DRAWN = 0.05
+AS_DRAWN_ALPHA = 1e-3
 
 
 def ks_statistics(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -73,6 +76,17 @@ def ks_excess(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
     half = len(expert) // 2
     noise = ks_statistics(expert[:half], expert[half:])
     return np.maximum(ks_statistics(expert, start) - noise, 0.0)
+
+
+def as_drawn(expert: np.ndarray, start: np.ndarray,
+             alpha: float = AS_DRAWN_ALPHA) -> np.ndarray:
+    """``[d]`` bool: where the KS test at level ``alpha`` does not tell the expert's
+    states ``[N, d]`` (in the order of their episodes) from the start states ``[M, d]``,
+    with ``n`` the coordinate's runs (module docstring): its statistic is at most
+    ``sqrt(-ln(alpha / 2) / 2) * sqrt(1 / n + 1 / M)``."""
+    runs = 1 + np.count_nonzero(np.diff(expert, axis=0), axis=0)
+    critical = np.sqrt(-np.log(alpha / 2) / 2) * np.sqrt(1 / runs + 1 / len(start))
+    return ks_statistics(expert, start) <= critical
 
 
 def relevance(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -112,9 +126,8 @@ def expert_standardiser(expert: np.ndarray, start: np.ndarray,
     others) where the expert leaves a coordinate as drawn."""
     x = np.asarray(expert, np.float64)
     y = _checked_start(start, x.shape[1])
-    floor_std = floor * y.std(axis=0)
-    drawn = ks_excess(x, y) <= AS_DRAWN
-    return floored_standardiser(x, np.where(drawn, 0.0, floor_std))
+    floor_std = np.where(as_drawn(x, y), 0.0, floor * y.std(axis=0))
+    return floored_standardiser(x, floor_std)
 
 
 def _checked_start(start: np.ndarray, d: int) -> np.ndarray:

@@ -9,12 +9,11 @@ from scipy.stats import ks_2samp
 import envs
 from jaxirl.errors import UserError
 from jaxirl.geometry import (
-    AS_DRAWN,
     DROPPED_STD,
     GEOMETRIES,
     RELEVANCE_FLOOR,
+    as_drawn,
     expert_standardiser,
-    ks_excess,
     ks_statistics,
     relevance,
     relevance_standardiser,
@@ -117,8 +116,7 @@ def test_the_floor_scales_coordinates_left_as_drawn_along() -> None:
     rng = np.random.default_rng(1)
     expert = _expert(rng, 20, 50, 2, 12)
     start = rng.uniform(-1, 1, (1024, 12))
-    excess = ks_excess(expert, start)
-    assert excess[:2].min() > 0.5 and excess[2:].max() <= AS_DRAWN
+    assert not as_drawn(expert, start)[:2].any() and as_drawn(expert, start)[2:].all()
     own = expert.std(0)
     std = expert_standardiser(expert, start).std
     np.testing.assert_allclose(std[:2], start.std(0)[:2])  # floored
@@ -128,3 +126,18 @@ def test_the_floor_scales_coordinates_left_as_drawn_along() -> None:
     # without the rule the distractors' units would be narrower than the goal's
     floored = np.maximum(own, start.std(0))
     assert (floored[2:] / floored[:2].mean()).max() < (std[2:] / std[:2].mean()).min()
+
+
+def test_as_drawn_counts_a_coordinate_fixed_within_an_episode_once_an_episode() -> None:
+    """The KS test's sample is a coordinate's runs: 20 episodes of a distractor are 20
+    draws (their statistic against the start, about 0.2, is noise), while a coordinate
+    that moves every step and is as narrow as a steady expert's is told apart, and so is
+    a distractor whose values are not the start's."""
+    rng = np.random.default_rng(3)
+    start = rng.uniform(-1, 1, (1024, 40))
+    fixed = np.repeat(rng.uniform(-1, 1, (20, 40)), 50, axis=0)
+    assert as_drawn(fixed, start).all()
+    assert not as_drawn(rng.uniform(-0.5, 0.5, (1000, 40)), start).any()
+    assert not as_drawn(np.repeat(rng.uniform(0, 1, (20, 40)), 50, axis=0), start).any()
+    moving = rng.uniform(-1, 1, (1000, 40))  # drawn afresh every step: as drawn too
+    assert as_drawn(moving, start).mean() > 0.95
