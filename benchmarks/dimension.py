@@ -215,13 +215,13 @@ def main(argv=None) -> int:
 def updated(path: str, record: dict) -> dict:
     """``record`` with the rows and epoch costs of the results file at ``path`` that
     it does not have (in that file's order, new rows after), and that file's
-    provenance under ``earlier``."""
+    provenance added to its ``earlier``."""
     with open(path) as f:
         old = json.load(f)
     made = {(r["env"], r["method"]): r for r in record["results"]}
     rows = [made.pop((r["env"], r["method"]), None) or {"commit": old["commit"], **r}
             for r in old["results"]]
-    earlier = old.get("earlier") or [{k: old[k] for k in ("command", "commit", "date")}]
+    earlier = old.get("earlier", []) + [{k: old[k] for k in ("command", "commit", "date")}]
     return {**record, "results": rows + list(made.values()),
             "epoch_cost_s": {int(d): s for d, s in {**old.get("epoch_cost_s", {}),
                                                     **record["epoch_cost_s"]}.items()},
