@@ -55,7 +55,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       "--scale-floor unused (see jaxirl.geometry)")
     a("--action-cost", action="store_true",
       help="rbf and poly: a reward of the state and the action, the state reward plus "
-      "a learned quadratic cost of each action coordinate (continuous actions; see "
+      "a learned weight on the action's mean square (continuous actions; see "
       "jaxirl.families.action_cost), for tasks that charge for the action")
     a("--epochs", type=int, help="IRL epochs (default: the environment's, times the "
       "method's epoch scale: twice for gail and airl)")
