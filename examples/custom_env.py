@@ -35,7 +35,7 @@ from brax.envs.base import Env, State  # noqa: E402
 from envs.episodes import evaluate_policy  # noqa: E402
 from jaxirl import runs  # noqa: E402
 from jaxirl.errors import USER_ERRORS  # noqa: E402
-from jaxirl.run_config import RunConfig  # noqa: E402
+from jaxirl.run_config import RunConfig, unused_dir  # noqa: E402
 
 
 class PointMass(Env):
@@ -97,17 +97,19 @@ SPEC = envs.EnvSpec(
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", help="run directory (default: runs/custom-PointMass-s<seed>)")
+    p.add_argument("--out", help="run directory (default: "
+                   "runs/custom-PointMass-s<seed>, or the first unused one after it)")
     p.add_argument("--epochs", type=int, default=None)
     p.add_argument("--ppo-updates", type=int, default=None)
     p.add_argument("--eval-episodes", type=int, default=50)
     p.add_argument("--cache-dir", default=None)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
+    out = args.out or unused_dir(f"runs/custom-PointMass-s{args.seed}")
     cfg = RunConfig(
         env=SPEC, demonstrator="scripted", epochs=args.epochs,
         ppo_updates=args.ppo_updates, eval_episodes=args.eval_episodes,
-        baseline=False, out=args.out or f"runs/custom-PointMass-s{args.seed}",
+        baseline=False, out=out,
         cache_dir=args.cache_dir, seed=args.seed,
     ).resolved()
     row = runs.run(cfg, progress=False)
