@@ -69,15 +69,6 @@ def ks_statistics(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def ks_excess(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """``[d]`` KS statistic of the expert's states against the start states, less that
-    of the expert's first half against its second half (its noise), at least 0: how far
-    the expert moves each coordinate from where the reset draws it."""
-    half = len(expert) // 2
-    noise = ks_statistics(expert[:half], expert[half:])
-    return np.maximum(ks_statistics(expert, start) - noise, 0.0)
-
-
 def as_drawn(expert: np.ndarray, start: np.ndarray,
              alpha: float = AS_DRAWN_ALPHA) -> np.ndarray:
     """``[d]`` bool: where the KS test at level ``alpha`` does not tell the expert's
@@ -91,7 +82,9 @@ def as_drawn(expert: np.ndarray, start: np.ndarray,
 
 def relevance(expert: np.ndarray, start: np.ndarray) -> np.ndarray:
     """``[d]`` relevance ``rho_j`` in [0, 1] of each coordinate (module docstring)."""
-    rho = ks_excess(expert, start)
+    half = len(expert) // 2
+    noise = ks_statistics(expert[:half], expert[half:])
+    rho = np.maximum(ks_statistics(expert, start) - noise, 0.0)
     top = rho.max()
     return rho / top if top > 0 else np.ones_like(rho)
 

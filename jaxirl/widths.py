@@ -241,21 +241,21 @@ def floored_standardiser(states: np.ndarray, floor_std: np.ndarray) -> Standardi
 
     Equal to ``fit_standardiser(states)`` wherever the expert's own std is larger. A
     coordinate whose floor is 0 (one the reset does not randomise, a velocity that
-    starts at rest) has no spread of its own to be floored at: its std is scaled by
-    the median factor ``max(std_j, floor_j) / std_j`` of the others, so the floor
-    widens it with them instead of leaving it finer than they are (a point mass whose
-    position is floored and whose velocity is not would be rewarded for standing still
-    anywhere).
+    starts at rest; one the expert leaves as drawn, ``jaxirl.geometry``) is not
+    floored: its std is scaled by the median factor ``max(std_j, floor_j) / std_j`` of
+    the others, so the floor widens it with them instead of leaving it finer than they
+    are (a point mass whose position is floored and whose velocity is not would be
+    rewarded for standing still anywhere).
     """
     fit = fit_standardiser(states)
     floor = np.asarray(floor_std, np.float64)
     if floor.shape != fit.std.shape or not np.all(np.isfinite(floor)):
         raise UserError(f"floor_std must be finite, shape {fit.std.shape}; got {floor.shape}")
     std = np.maximum(fit.std, floor)
-    randomised = floor > 0
-    if randomised.any() and not randomised.all():
-        scale = np.median(std[randomised] / fit.std[randomised])
-        std = np.where(randomised, std, fit.std * scale)
+    floored = floor > 0
+    if floored.any() and not floored.all():
+        scale = np.median(std[floored] / fit.std[floored])
+        std = np.where(floored, std, fit.std * scale)
     return fit._replace(std=std)
 
 
