@@ -95,7 +95,8 @@ def _summary(rows: list[dict]) -> dict:
     scores = [r["normalised"][r["scored_policy"]] for r in rows]
     out = {"mean": float(np.mean(scores)), "worst": float(np.min(scores)),
            "per_seed": [float(x) for x in scores]}
-    for c in ("constant_control", "random_control", "poly_baseline"):
+    for c in ("bias_control", "flipped_bias_control", "random_control", "still_policy",
+              "constant_control", "poly_baseline"):
         vals = [r["normalised"].get(c) for r in rows if r["normalised"].get(c) is not None]
         if vals:
             out[c] = float(np.mean(vals))
@@ -120,10 +121,12 @@ def plot(results: list[dict], costs: dict, path: str) -> None:
         pts = sorted((r["d"], r["poly_baseline"]) for r in rows if "poly_baseline" in r)
         if pts:
             ax.plot(*zip(*pts), marker="s", ls="--", label="polynomial (mean)")
-        pts = sorted((r["d"], r["constant_control"]) for r in rows
-                     if "constant_control" in r and r["method"] == "rbf-relevance")
+        control = lambda r: r.get("bias_control", r.get("constant_control"))  # noqa
+        pts = sorted((r["d"], control(r)) for r in rows
+                     if control(r) is not None and r["method"] == "rbf-relevance")
         if pts:
-            ax.plot(*zip(*pts), marker="x", ls=":", c="gray", label="constant reward")
+            ax.plot(*zip(*pts), marker="x", ls=":", c="gray",
+                    label="bias control (constant +1 before it)")
         ax.axhline(0.9, c="k", lw=0.5)
         ax.set_xscale("log", base=2)
         ax.set_ylim(-0.2, 1.05)
@@ -186,11 +189,11 @@ def main(argv=None) -> int:
                       flush=True)
     costs = {int(d): epoch_cost(int(d), a.cost_epochs)
              for d in a.cost_dims.split(",") if d}
-    print("\n| env | method | seeds | normalised mean | worst seed | constant | random "
-          "| polynomial |")
+    print("\n| env | method | seeds | normalised mean | worst seed | bias control | "
+          "random | polynomial |")
     print("|---|---|---|---|---|---|---|---|")
     for r in results:
-        extra = [r.get(k) for k in ("constant_control", "random_control", "poly_baseline")]
+        extra = [r.get(k) for k in ("bias_control", "random_control", "poly_baseline")]
         cells = " | ".join("" if x is None else f"{x:.3f}" for x in extra)
         print(f"| {r['env']} | {r['method']} | {len(r['seeds'])} | {r['mean']:.3f} | "
               f"{r['worst']:.3f} | {cells} |")

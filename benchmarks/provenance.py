@@ -9,25 +9,25 @@ import math
 import os
 import platform
 import shlex
-import subprocess
 import sys
 import tempfile
 
 
 def provenance(script: str, argv: list[str] | None) -> dict:
-    """``{"command", "commit", "versions", "device", "date"}`` of this process; the
-    device is the CPU, and JAX's accelerators where its default backend is not the
+    """``{"command", "commit", "dirty", "source_hash", "versions", "cpu", "devices",
+    "device", "date"}`` of this process (``jaxirl.provenance.provenance``: every
+    declared package's version, the CPU model and vector instruction set); ``device``
+    in words: the CPU, and JAX's accelerators where its default backend is not the
     CPU."""
     import jax
 
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, check=False,
-                            capture_output=True, text=True).stdout.strip()
+    from jaxirl.provenance import BENCHMARK_FILES
+    from jaxirl.provenance import provenance as code_provenance
+
     return {
         "command": shlex.join(["python", script,
                                *(argv if argv is not None else sys.argv[1:])]),
-        "commit": commit,
-        "versions": {"python": platform.python_version(), "jax": jax.__version__},
+        **code_provenance(BENCHMARK_FILES),
         "device": _device(jax),
         "date": datetime.date.today().isoformat(),
     }

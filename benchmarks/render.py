@@ -7,8 +7,10 @@ Reads every ``*.json`` under ``--results`` (each names its ``benchmark``: the sc
 that wrote it with ``--json``) and writes
 
 - ``docs/results.md``: what the learned rewards are worth: the headline table
-  (``results``: normalised returns, environment x policy, mean ± std over seeds and the
-  fresh policy's worst seed), every policy's return, the reward's agreement and the
+  (``results``: normalised returns, environment x policy, IQM over seeds with the
+  fresh policy's interval, worst seed and permutation test against the best control
+  or reference), EPIC beside its scale, every policy's return, the reward's agreement
+  and the
   wall time, and where their files are there the robustness, methods, controllers and
   dimension tables (with the figure ``<name>.png`` beside a ``dimension`` file);
 - ``docs/benchmarks.md``: what they cost: a cold run, the compilation cache, sweeps,
@@ -23,7 +25,9 @@ each table names its file, the command, the commit and the date that made it. Me
 and standard deviations are over seeds (the population std, as numpy's ``std``);
 normalised returns and correlations have 3 decimals, returns 1. A benchmark without a
 file has no section. ``--check`` writes nothing and exits 1, naming the files, where
-what is on disk differs from what it would write (CI runs it). Standard library only.
+what is on disk differs from what it would write (CI runs it). The standard library
+and ``jaxirl.stats`` (numpy, scipy: the IQM, its bootstrap interval and the
+permutation test, seeded, so a page renders the same on every machine).
 """
 
 from __future__ import annotations
@@ -39,6 +43,10 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)  # noqa: E402  (jaxirl from this checkout)
+
+from jaxirl import stats  # noqa: E402
+
 START, END = "<!-- results:start -->", "<!-- results:end -->"
 HEADLINE = "results.json"  # the README's table: this file's (a ``results`` benchmark)
 GENERATED = ("<!-- Written by benchmarks/render.py from benchmarks/results/*.json: "
@@ -60,11 +68,19 @@ class Source(NamedTuple):
         the commit and the date that made it."""
         r = self.rec
         link = os.path.relpath(self.path, page_dir).replace(os.sep, "/")
-        commit = (r.get("commit") or "")[:7] or "unknown"
+        commit = f"`{(r.get('commit') or '')[:7] or 'unknown'}`"
+        if r.get("source_hash"):  # records that pin the code
+            commit += (f" (source `{r['source_hash']}`"
+                       + (", uncommitted changes)" if r.get("dirty") else ")"))
         jax = r.get("versions", {}).get("jax")
-        where = "; ".join(x for x in (jax and f"jax {jax}", r.get("device")) if x)
+        cpu = r.get("cpu") or {}
+        chip = cpu.get("model") and ", ".join(
+            str(x) for x in (cpu["model"], cpu.get("vector_isa"),
+                             cpu.get("cores") and f"{cpu['cores']} CPUs") if x)
+        where = "; ".join(x for x in (jax and f"jax {jax}", chip or r.get("device"))
+                          if x)
         text = (f"Data: [`{os.path.basename(self.path)}`]({link}), written by "
-                f"`{r.get('command', '?')}` at commit `{commit}` on "
+                f"`{r.get('command', '?')}` at commit {commit} on "
                 f"{r.get('date', '?')}" + (f" ({where})" if where else "") + ".")
         for e in r.get("earlier", []):  # rows kept from before (``--update``)
             text += (f" The rows it did not make: `{e['command']}` at commit "
@@ -125,24 +141,29 @@ def _seeds(rows: list[dict]) -> str:
 
 
 # ------------------------------------------------------- results.py (headline)
+FRESH = "learned_reward_policy"
+# What the fresh policy on the learned reward must beat: the controls (the learned
+# reward less what it learned of the state) and the reference policy that does
+# nothing. ``constant_control`` is the +1 reward of records made before the others.
+REFERENCES = [
+    ("bias_control", "learned bias control"),
+    ("flipped_bias_control", "negated bias control"),
+    ("random_control", "random-weights control"),
+    ("constant_control", "constant +1 control"),
+    ("still_policy", "still policy"),
+]
 NORMALISED = [
-    ("learned_reward_policy", "fresh PPO, learned reward (worst seed)"),
     ("irl_policy", "IRL policy"),
     ("bc_policy", "BC policy"),
     ("poly_baseline", "polynomial baseline"),
-    ("constant_control", "constant control"),
-    ("random_control", "random control"),
-]
+] + REFERENCES
 RETURNS = [
     ("expert", "expert"),
     ("irl_policy", "IRL policy"),
     ("learned_reward_policy", "fresh PPO, learned reward"),
     ("bc_policy", "BC policy"),
-    ("constant_control", "constant control"),
-    ("random_control", "random control"),
     ("poly_baseline", "polynomial baseline"),
-    ("random_policy", "random actions"),
-]
+] + REFERENCES + [("random_policy", "random actions")]
 
 
 def _columns(spec, by_env: dict, field: str) -> list[tuple[str, str]]:
@@ -151,22 +172,90 @@ def _columns(spec, by_env: dict, field: str) -> list[tuple[str, str]]:
             if any(k in r.get(field, {}) for rows in by_env.values() for r in rows)]
 
 
+def _per_seed(rows: list[dict], key: str) -> list[float | None]:
+    return [r.get("normalised", {}).get(key) for r in rows]
+
+
+def iqm_cell(xs, with_ci: bool = False, with_worst: bool = False) -> str:
+    """The IQM over the seeds that have a value (``jaxirl.stats``), with its 95%
+    stratified bootstrap interval and the worst seed where asked (the worst "—"
+    where a seed has none); "—" where none has one."""
+    have = _present(xs)
+    if not have:
+        return "—"
+    s = stats.summary(have)
+    cell = num(s["iqm"], 3)
+    if with_ci:
+        cell += f" [{num(s['ci_low'], 3)}, {num(s['ci_high'], 3)}]"
+    if with_worst:
+        cell += f" ({worst(xs, 3)})"
+    return cell
+
+
+def best_reference(rows: list[dict]) -> tuple[str, str] | None:
+    """The control or reference policy with the highest IQM over ``rows``' seeds
+    (``(key, label)``), or None where the rows have none."""
+    have = [(k, label) for k, label in REFERENCES
+            if all(r.get("normalised", {}).get(k) is not None for r in rows)]
+    if not have:
+        return None
+    return max(have, key=lambda kl: stats.iqm(_per_seed(rows, kl[0])))
+
+
 def headline(src: Source) -> str:
-    """Normalised returns, environment x policy: mean ± std over seeds, and the fresh
-    policy's worst seed."""
+    """Per environment: the fresh policy's normalised return on the learned reward
+    (IQM over seeds, 95% stratified bootstrap interval, worst seed), the best of the
+    controls and the still policy, the permutation test's p that the fresh policy
+    beats it, the learnability ratio, and the other policies' IQMs."""
     by_env = src.rec["rows"]
     cols = _columns(NORMALISED, by_env, "normalised")
+    learn = any((r.get("learnability") or {}).get("auc_ratio") is not None
+                for rows in by_env.values() for r in rows)
     out = []
     for env, rows in by_env.items():
-        cells = [env, _seeds(rows)]
-        for k, _ in cols:
-            xs = [r.get("normalised", {}).get(k) for r in rows]
-            cell = mean_std(xs, 3)
-            if k == "learned_reward_policy":
-                cell += f" ({worst(xs, 3)})"
-            cells.append(cell)
+        fresh = _per_seed(rows, FRESH)
+        cells = [env, str(len(rows)), iqm_cell(fresh, True, True)]
+        best = best_reference(rows)
+        if best is None or None in fresh:
+            cells += ["—", "—"]
+        else:
+            ref = _per_seed(rows, best[0])
+            cells += [f"{best[1]} {iqm_cell(ref)}",
+                      num(stats.permutation_test(fresh, ref), 3)]
+        if learn:
+            cells.append(iqm_cell([(r.get("learnability") or {}).get("auc_ratio")
+                                   for r in rows]))
+        cells += [iqm_cell(_per_seed(rows, k)) for k, _ in cols]
         out.append(cells)
-    return table(["env", "seeds"] + [label for _, label in cols], out)
+    head = ["env", "seeds", "fresh PPO, learned reward: IQM [95% CI] (worst seed)",
+            "best control or reference (IQM)", "p (fresh > best)"]
+    head += ["learnability (AUC ratio)"] if learn else []
+    return table(head + [label for _, label in cols], out)
+
+
+def _scale_cell(rows: list[dict], key: str) -> str:
+    return iqm_cell([((r.get("epic_scale") or {}).get(key) or {}).get("epic")
+                     for r in rows])
+
+
+def epic_table(by_env: dict) -> tuple[str, float | None]:
+    """EPIC per environment beside its scale (the shaped true reward, the random
+    control, the polynomial baseline; IQM over seeds), and the rank correlation of
+    EPIC with the fresh policy's normalised return over every seed of every
+    environment."""
+    out, pairs = [], []
+    for env, rows in by_env.items():
+        epic = [r.get("epic") for r in rows]
+        out.append([env, iqm_cell(epic, True), _scale_cell(rows, "shaped_true"),
+                    _scale_cell(rows, "random_control"),
+                    _scale_cell(rows, "poly_baseline")])
+        pairs += [(r["epic"], r["normalised"][FRESH]) for r in rows
+                  if r.get("epic") is not None
+                  and r.get("normalised", {}).get(FRESH) is not None]
+    rho = stats.spearman(*zip(*pairs)) if len(pairs) >= 3 else None
+    return table(["env", "EPIC, learned reward: IQM [95% CI]",
+                  "true reward, shaped (0)", "random control (about 0.707)",
+                  "polynomial baseline"], out), rho
 
 
 def results_page(src: Source, page_dir: str) -> str:
@@ -177,24 +266,48 @@ def results_page(src: Source, page_dir: str) -> str:
         cells = [env, _seeds(rows), ",".join(str(r.get("k")) for r in rows)]
         cells += [mean_std([r["returns"].get(k) for r in rows], 1) for k, _ in cols]
         cells += [mean_std([r.get(k) for r in rows], 3)
-                  for k in ("corr_expert", "corr_grid", "epic")]
+                  for k in ("corr_expert", "corr_grid")]
         cells.append(mean_std([r.get("wall_s") for r in rows], 0))
         out.append(cells)
     extra = " ".join(src.rec.get("cli_args", []))
-    return (
+    text = (
         "## Normalised returns\n\n"
         "`(score - random) / (expert - random)`, with `random` the mean return of "
-        "uniform random actions, per seed; mean ± std over the seeds and, for the "
-        "fresh policy (a new PPO policy trained on the final learned reward: the "
-        "evaluation that counts), the worst seed.\n\n"
+        "uniform random actions, per seed. The fresh policy (a new PPO policy "
+        "trained on the final learned reward: the evaluation that counts) as the "
+        "interquartile mean over seeds with its 95% stratified bootstrap interval "
+        "(rliable's statistics, `jaxirl.stats`) and the worst seed; beside it the "
+        "best of the controls (each the learned reward less what it learned of the "
+        "state: its bias alone, the bias negated where episodes terminate, random "
+        "state weights; every one keeps a learned action cost) and the still policy "
+        "(action 0 or the no-op), with the one-sided permutation test's p that the "
+        "fresh policy beats it; the learnability, the area under the fresh policy's "
+        "normalised training curve over PPO's on the true reward with the same "
+        "budget (below 1: right but slow to learn); the other policies' IQMs.\n\n"
         + headline(src) + "\n" + src.note(page_dir)
-        + "\n## Returns\n\n"
+    )
+    if any(r.get("epic_scale") for rows in by_env.values() for r in rows):
+        epic, rho = epic_table(by_env)
+        text += (
+            "\n## The learned reward against the true one (EPIC)\n\n"
+            "EPIC distance (Gleave et al. 2020) of the learned reward from the true "
+            "one on the demonstrations' and a random policy's transitions: 0 is the "
+            "same reward up to potential shaping and positive scale, 0.707 an "
+            "uncorrelated reward, 1 an opposite one. Beside it, computed in the same "
+            "runs on the same kind of sample: the true reward shaped by a random "
+            "potential and scaled (EPIC's zero), the random-weights control (chance) "
+            "and the polynomial baseline. IQM over seeds. The rank correlation "
+            "(Spearman) of EPIC with the fresh policy's normalised return over every "
+            f"seed of every environment: {num(rho, 3)}.\n\n" + epic
+            + "\n" + src.note(page_dir))
+    return text + (
+        "\n## Returns\n\n"
         "Each policy's mean true return per seed, K as the bandit chose it per seed, "
-        "the learned reward's agreement with the true one, and the run's wall time; "
-        "mean ± std over the seeds"
+        "the learned reward's correlation with the true one, and the run's wall "
+        "time; mean ± std over the seeds"
         + (f" (every run with `{extra}`)" if extra else "") + ".\n\n"
         + table(["env", "seeds", "K"] + [label for _, label in cols]
-                + ["corr (expert)", "corr (grid)", "EPIC", "wall s"], out)
+                + ["corr (expert)", "corr (grid)", "wall s"], out)
         + "\n" + src.note(page_dir)
     )
 
@@ -208,8 +321,9 @@ def robustness_page(src: Source, page_dir: str) -> str:
         cells = [g["env"], g["source"], num(g["demonstrator_return"], 1),
                  num(g["clean_expert_return"], 1), _seeds(rows), mean_std(fresh, 1),
                  worst(fresh, 1), f"{mean_std(norm, 3)} ({worst(norm, 3)})"]
-        cells += [mean_std([r["returns"].get(k) for r in rows], 1)
-                  for k in ("constant_control", "random_control", "poly_baseline")]
+        cells += [mean_std([r["returns"].get(k, r["returns"].get(alt)) for r in rows], 1)
+                  for k, alt in (("bias_control", "constant_control"),
+                                 ("random_control", None), ("poly_baseline", None))]
         out.append(cells)
     return (
         "## Other demonstrators\n\n"
@@ -218,7 +332,8 @@ def robustness_page(src: Source, page_dir: str) -> str:
         "the controls' returns.\n\n"
         + table(["env", "source", "demonstrator", "clean expert", "seeds",
                  "fresh PPO, learned reward", "worst seed", "normalised (worst)",
-                 "constant control", "random control", "polynomial baseline"], out)
+                 "bias control (or constant +1)", "random control",
+                 "polynomial baseline"], out)
         + "\n" + src.note(page_dir)
     )
 
@@ -280,15 +395,18 @@ def dimension_page(src: Source, page_dir: str) -> str:
         xs = r["per_seed"]
         out.append([r["env"], r["method"], _seeds([{"seed": s} for s in r["seeds"]]),
                     mean_std(xs, 3), worst(xs, 3)]
-                   + [num(r.get(k), 3)
-                      for k in ("constant_control", "random_control", "poly_baseline")])
+                   + [num(r.get(k, r.get(alt)), 3)
+                      for k, alt in (("bias_control", "constant_control"),
+                                     ("random_control", None),
+                                     ("poly_baseline", None))])
     text = (
         "## Higher dimensions (reach)\n\n"
         "The scored policy's normalised return per state dimension and method (mean "
         "± std over seeds, worst seed), and beside it the means of the controls and "
         "of the polynomial baseline where the runs carried them.\n\n"
         + table(["env", "method", "seeds", "normalised", "worst seed",
-                 "constant control", "random control", "polynomial baseline"], out)
+                 "bias control (or constant +1)", "random control",
+                 "polynomial baseline"], out)
     )
     costs = src.rec.get("epoch_cost_s") or {}
     if costs:

@@ -26,14 +26,18 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 from benchmarks.provenance import provenance, write_json
 from jaxirl import train  # noqa: E402
+from jaxirl.errors import UserError  # noqa: E402
+from jaxirl.provenance import check_reusable  # noqa: E402
 
 POLICIES = [
     ("expert", "expert"),
     ("irl_policy", "IRL policy"),
     ("learned_reward_policy", "fresh PPO, learned reward"),
-    ("constant_control", "constant control"),
-    ("random_control", "random control"),
+    ("bias_control", "learned bias control"),
+    ("flipped_bias_control", "negated bias control"),
+    ("random_control", "random-weights control"),
     ("poly_baseline", "polynomial baseline"),
+    ("still_policy", "still policy"),
     ("random_policy", "random actions"),
 ]
 # Normalised returns, (score - random) / (expert - random), of these policies.
@@ -72,15 +76,18 @@ def table(rows_by_env: dict[str, list[dict]]) -> str:
 
 
 def seed_record(seed: int, row: dict) -> dict:
-    """The figures of seed ``seed``'s ``table_row.json`` that the table shows: each
-    policy's mean return and normalised return, K, the reward's agreement, the wall
-    time."""
+    """The figures of seed ``seed``'s ``table_row.json`` that the tables show: each
+    policy's mean return and normalised return, K, the reward's agreement (EPIC with
+    its interval and its scale), the learnability curves and their area ratio, the
+    wall time and the source hash of the code that made the run."""
     return {
         "seed": seed, "k": row.get("k"),
         "returns": {p: r.get("mean") for p, r in row["returns"].items()},
         "normalised": dict(row.get("normalised", {})),
-        **{key: row.get(key) for key in ("corr_expert", "corr_grid", "epic")},
+        **{key: row.get(key) for key in ("corr_expert", "corr_grid", "epic",
+                                          "epic_ci", "epic_scale", "learnability")},
         "wall_s": row.get("timings_s", {}).get("total_s"),
+        "source_hash": (row.get("provenance") or {}).get("source_hash"),
     }
 
 
@@ -103,7 +110,13 @@ def main(argv=None) -> int:
                 if rc != 0:
                     return rc
             with open(row_path) as f:
-                rows.setdefault(env, []).append(json.load(f))
+                row = json.load(f)
+            try:  # only a run of this code
+                check_reusable(out, row)
+            except UserError as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+            rows.setdefault(env, []).append(row)
             records.setdefault(env, []).append(seed_record(seed, rows[env][-1]))
     md = table(rows)
     os.makedirs(args.out, exist_ok=True)

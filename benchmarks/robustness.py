@@ -72,7 +72,7 @@ def _mean(rows, key):
 def table(results) -> str:
     head = ["env", "source", "demonstrator", "seeds", "fresh PPO, learned reward",
             "worst seed", "% of demonstrator (worst)", "% of clean expert (worst)",
-            "normalised (worst)", "constant control", "random control",
+            "normalised (worst)", "bias control (or constant +1)", "random control",
             "polynomial baseline"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (env, source), (demo_ret, clean_ret, rows) in results.items():
@@ -84,8 +84,9 @@ def table(results) -> str:
             share = lambda x, ref=ref: 100 * (x / ref if ref > 0 else ref / x)  # noqa
             cells.append(f"{share(fresh[0]):.0f}% ({share(fresh[2]):.0f}%)")
         cells.append(f"{np.mean(norm):.3f} ({np.min(norm):.3f})")
-        for key in ("constant_control", "random_control", "poly_baseline"):
-            m = _mean(rows, key)
+        for key in ("bias_control", "random_control", "poly_baseline"):
+            m = _mean(rows, key) or (key == "bias_control"
+                                     and _mean(rows, "constant_control")) or None
             cells.append("—" if m is None else f"{m[0]:.1f} ± {m[1]:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -254,6 +254,7 @@ SPEC = EnvSpec(
     time_limit=Acrobot.max_episode_steps,
     gym_id="Acrobot-v1",
     sample_actions=lambda rng, n: rng.integers(0, 3, n).astype(np.int32),
+    noop_action=1,  # zero torque
     transition_reward=transition_reward,
     state_reward=state_reward,
     # [th1, th2, dth1, dth2]: the wrapped angles and the velocity bounds; 7^4 points.

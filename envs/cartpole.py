@@ -5,10 +5,12 @@ registered as ``CartPole-v1``): the same constants and the ``"euler"`` integrato
 float32. Action 0 pushes left, 1 pushes right. The 500-step time limit is brax's
 ``EpisodeWrapper`` (see ``envs.make``).
 
-``fixed_horizon=True`` gives ``seals/CartPole-v0`` (``seals.classic_control.
-FixedHorizonCartPole``), the variant that IRL research uses to remove CartPole's survival
-bias: the same physics, never terminated, reward 1.0 while the pole is upright and the cart
-in bounds (CartPole-v1's thresholds) and 0.0 otherwise, 500 steps.
+``fixed_horizon=True`` gives ``seals/CartPole-v0`` (seals 0.2.1,
+``seals/classic_control.py``, ``FixedHorizonCartPole``), the variant that IRL research
+uses to remove CartPole's survival bias: the same physics, never terminated, 500 steps;
+after every step the pole's angle is wrapped into ``[-pi, pi)`` in the state (a fallen
+pole that swings all the way round passes upright again), and the reward is 1.0 while
+``|x| < 2.4`` and ``|theta| < 12`` degrees, else 0.0, as seals computes them.
 """
 
 from __future__ import annotations
@@ -45,6 +47,18 @@ class CartPoleParams:
     @property
     def polemass_length(self) -> float:
         return self.masspole * self.length
+
+
+def wrap_angle(theta: jax.Array) -> jax.Array:
+    """``theta`` in ``[-pi, pi)``, as seals' ``FixedHorizonCartPole`` wraps it."""
+    return (theta + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def upright(params: CartPoleParams, state: jax.Array) -> jax.Array:
+    """seals/CartPole-v0's "ok" state: ``|x| < x_threshold`` and ``|theta| <
+    theta_threshold_radians`` (strict, as seals compares)."""
+    return ((jnp.abs(state[..., 0]) < params.x_threshold)
+            & (jnp.abs(state[..., 2]) < params.theta_threshold_radians))
 
 
 def out_of_bounds(params: CartPoleParams, state: jax.Array) -> jax.Array:
@@ -113,11 +127,12 @@ class CartPole(Env):
     def step(self, state: State, action: jax.Array) -> State:
         action = discrete_action(self.name, action, 2)
         new = _dynamics(self.params, state.pipeline_state, action)
-        oob = out_of_bounds(self.params, new)
         if self.fixed_horizon:
-            reward = jnp.where(oob, 0.0, 1.0)
+            new = new.at[2].set(wrap_angle(new[2]))
+            reward = jnp.where(upright(self.params, new), 1.0, 0.0)
             done = jnp.zeros((), jnp.float32)
         else:
+            oob = out_of_bounds(self.params, new)
             # 1 per step, the terminating step included (stepping past termination is
             # undefined in gymnasium; the auto-reset wrappers never do it).
             reward = jnp.ones((), jnp.float32)
@@ -150,8 +165,9 @@ def _fixed_horizon_original(env):
 
 
 def upright_reward(obs: jax.Array) -> jax.Array:
-    """seals/CartPole-v0's reward of a state ``[..., 4]``: 1 while upright and in bounds."""
-    return (~out_of_bounds(CartPoleParams(), obs)).astype(jnp.float32)
+    """seals/CartPole-v0's reward of a state ``[..., 4]`` (its angle wrapped, as the
+    variant's states are): 1 while upright and in bounds."""
+    return upright(CartPoleParams(), obs).astype(jnp.float32)
 
 
 def constant_reward(obs: jax.Array, *_) -> jax.Array:

@@ -14,17 +14,30 @@ import numpy as np
 
 
 class FixedHorizonCartPole(gym.Wrapper):
-    """seals/CartPole-v0 on gymnasium's CartPole-v1 physics (for evaluation).
+    """seals/CartPole-v0 on gymnasium's CartPole-v1 physics (for evaluation), as
+    seals 0.2.1's ``FixedHorizonCartPole`` steps it.
 
-    Never terminated; reward 1.0 while the pole is upright and the cart in bounds, else
-    0.0; the time limit (500) comes from ``gym.make(..., max_episode_steps=500)``.
-    As seals does, the "stepped past termination" bookkeeping is cleared each step.
+    Never terminated; after every step the pole's angle is wrapped into ``[-pi, pi)``
+    in the state; reward 1.0 while ``|x| < 2.4`` and ``|theta| < 12`` degrees, else
+    0.0; float32 observations; the time limit (500) comes from ``gym.make(...,
+    max_episode_steps=500)``. The "stepped past termination" bookkeeping is cleared
+    each step.
     """
 
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return obs.astype(np.float32), info
+
     def step(self, action):
-        self.env.unwrapped.steps_beyond_terminated = None
-        obs, _, terminated, truncated, info = self.env.step(action)
-        return obs, 0.0 if terminated else 1.0, False, truncated, info
+        base = self.env.unwrapped
+        base.steps_beyond_terminated = None
+        _, _, _, truncated, info = self.env.step(action)
+        state = np.array(base.state, np.float64)
+        state[2] = (state[2] + np.pi) % (2 * np.pi) - np.pi
+        base.state = state
+        ok = (abs(state[0]) < base.x_threshold
+              and abs(state[2]) < base.theta_threshold_radians)
+        return state.astype(np.float32), 1.0 if ok else 0.0, False, truncated, info
 
 
 class FixedHorizonMountainCar(gym.Wrapper):

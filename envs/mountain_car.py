@@ -292,6 +292,7 @@ _DISCRETE = dict(
     time_limit=MountainCar.max_episode_steps,
     gym_id="MountainCar-v0",
     sample_actions=lambda rng, n: rng.integers(0, 3, n).astype(np.int32),
+    noop_action=1,  # no push
     state_reward=goal_reward,
     scripted_policy=energy_policy,
     **_COMMON,

@@ -125,6 +125,10 @@ class EnvSpec:
         reward's constant from it (``jaxirl.losses``; ``--absorbing``). False for
         fixed-horizon tasks (Pendulum, seals' variants), where nothing changes either
         way.
+      noop_action: the discrete action that does nothing (Acrobot's zero torque,
+        MountainCar's "no push"), played by the ``still`` reference policy; None where
+        the action set has none (CartPole pushes left or right). Continuous actions
+        need none: their still action is 0 wherever ``action_bounds`` contain it.
     """
 
     name: str
@@ -145,6 +149,7 @@ class EnvSpec:
     scripted_policy: Callable[[np.ndarray], np.ndarray] | None = None
     action_bounds: tuple[float, float] = (-1.0, 1.0)
     terminates: bool = True
+    noop_action: int | None = None
 
     @property
     def ppo(self) -> Mapping[str, Any]:
@@ -165,6 +170,22 @@ class EnvSpec:
             return rng.integers(0, env.action_size, n).astype(np.int32)
         lo, hi = self.action_bounds
         return rng.uniform(lo, hi, (n, env.action_size)).astype(np.float32)
+
+    def still_actions(self, n: int) -> np.ndarray | None:
+        """``n`` actions of the policy that does nothing (the ``still`` reference
+        beside random actions: where the true reward charges for acting, it can earn
+        far more than random play): the spec's ``noop_action`` for discrete actions,
+        zeros for continuous ones whose bounds contain 0; None where there is no such
+        action."""
+        env = self.make()
+        if is_discrete(env):
+            if self.noop_action is None:
+                return None
+            return np.full((n,), self.noop_action, np.int32)
+        lo, hi = (np.asarray(b, np.float32) for b in self.action_bounds)
+        if np.any(lo > 0) or np.any(hi < 0):
+            return None
+        return np.zeros((n, env.action_size), np.float32)
 
     @property
     def slug(self) -> str:

@@ -121,8 +121,9 @@ def main(argv=None) -> dict:
     expert, fresh = r["expert"]["mean"], r["learned_reward_policy"]["mean"]
     print(f"PointMass: demonstrator {expert:.2f}, random {random:.2f}, fresh PPO on the "
           f"learned reward {fresh:.2f} (normalised "
-          f"{(fresh - random) / (expert - random):.2f}), constant control "
-          f"{r['constant_control']['mean']:.2f}; corr(expert states) "
+          f"{(fresh - random) / (expert - random):.2f}), bias control "
+          f"{r['bias_control']['mean']:.2f}, still policy "
+          f"{r['still_policy']['mean']:.2f}; corr(expert states) "
           f"{row['corr_expert']}, EPIC {row['epic']}")
     return row
 

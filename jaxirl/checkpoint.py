@@ -26,8 +26,14 @@ class CheckpointError(UserError):
     """A checkpoint or saved reward that cannot be read back into the expected shape."""
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Writes ``data`` to ``path`` through a temp file and a rename."""
+def atomic_write_bytes(path: str | os.PathLike, data: bytes,
+                       exclusive: bool = False) -> bool:
+    """Writes ``data`` to ``path`` through a temp file and a rename; returns True.
+
+    ``exclusive``: only if ``path`` does not exist yet (a hard link instead of the
+    rename, which no other process can win too); False, and nothing written, where it
+    does.
+    """
     path = os.fspath(path)
     fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path) or ".", prefix=".tmp-")
     try:
@@ -35,17 +41,25 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
+        if not exclusive:
+            os.replace(tmp, path)
+            return True
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            return False
+        return True
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
 
 
-def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
-    """``obj`` as indented JSON at ``path``, written atomically (``atomic_write_bytes``);
-    numpy and JAX scalars and arrays become numbers and lists."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+def atomic_write_json(path: str | os.PathLike, obj: Any, exclusive: bool = False
+                      ) -> bool:
+    """``obj`` as indented JSON at ``path``, written atomically (``atomic_write_bytes``,
+    ``exclusive`` too); numpy and JAX scalars and arrays become numbers and lists."""
+    text = json.dumps(obj, indent=2, default=_json_default) + "\n"
+    return atomic_write_bytes(path, text.encode(), exclusive)
 
 
 def _json_default(x):

@@ -3,6 +3,7 @@
 A run directory (``python -m jaxirl.train``)::
 
     config.json       the resolved configuration
+    provenance.json   the code and machine that made it (``jaxirl.provenance``)
     bandit.json       the bandit's history (when K was chosen by it)
     metrics.jsonl     one JSON line per IRL epoch, the reward parameters included
     checkpoint.msgpack                    the IRL state after the last finished epoch
@@ -62,6 +63,15 @@ def read_metrics(run_dir: str) -> list[dict]:
         return []
     with open(path) as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def read_json(run_dir: str, name: str) -> dict | None:
+    """``run_dir``'s JSON file ``name`` (None where it has none)."""
+    path = os.path.join(run_dir, name)
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
 
 
 def write_metrics(run_dir: str, history: list[dict]) -> None:
@@ -128,9 +138,12 @@ _POLICY_LABELS = {
     "irl_policy": "policy trained during the run",
     "learned_reward_policy": "fresh PPO on learned reward",
     "bc_policy": "behavioural cloning policy",
-    "constant_control": "control: constant reward",
-    "random_control": "control: random reward",
+    "bias_control": "control: learned bias only",
+    "flipped_bias_control": "control: learned bias negated",
+    "random_control": "control: random state weights",
+    "constant_control": "control: constant reward +1",  # rows made before the above
     "poly_baseline": "polynomial baseline (fresh PPO)",
+    "still_policy": "still policy (no action)",
     "random_policy": "uniform random actions",
 }
 
@@ -150,34 +163,61 @@ def _head(row: dict) -> str:
     return f"{head}  (scored: {row['scored_policy']})"
 
 
-_CONTROLS = {"constant_control": "a constant reward", "random_control": "a random reward"}
-MARGIN = 0.1  # normalised: closer than this to the best control is "as well"
+# What the scored policy must beat: the controls (the learned reward less what it
+# learned) and the reference policy that does nothing.
+REFERENCES = {
+    "bias_control": "the learned bias alone",
+    "flipped_bias_control": "the learned bias negated",
+    "random_control": "random state weights",
+    "constant_control": "a constant reward +1",
+    "still_policy": "the still policy",
+}
+MARGIN = 0.1  # normalised: closer than this to the best reference is "as well"
 
 
 def verdict(row: dict) -> str | None:
     """One line on what the comparison shows (normalised returns): whether the scored
-    policy beats both control rewards, does as well as one, or worse; with the
-    polynomial baseline beside it where the run has one. None without controls."""
+    policy beats every control and the still policy, does as well as the best of
+    them, or worse, and which one it is closest to; where the best of them is far
+    above random actions, also the share of what remains to the expert that the
+    policy closes. The polynomial baseline beside it where the run has one. None
+    without controls."""
     norm = row.get("normalised", {})
     own = norm.get(row.get("scored_policy"))
-    controls = {label: norm[k] for k, label in _CONTROLS.items()
-                if norm.get(k) is not None}
-    if own is None or not controls:
+    refs = {label: norm[k] for k, label in REFERENCES.items()
+            if norm.get(k) is not None}
+    if own is None or not any(k in norm for k in REFERENCES if k != "still_policy"):
         return None
-    best, top = max(controls.items(), key=lambda kv: kv[1])
+    best, top = max(refs.items(), key=lambda kv: kv[1])
+    near, at = min(refs.items(), key=lambda kv: abs(kv[1] - own))
     who = f"{row['label']}'s policy"
     if own >= top + MARGIN:
         text = (f"verdict: {who} reaches {own:.3f} of the way from random actions to "
-                "the expert, ahead of both controls ("
-                + ", ".join(f"{label} {v:.3f}" for label, v in controls.items()) + ")")
+                "the expert, ahead of every control and reference ("
+                + ", ".join(f"{label} {v:.3f}" for label, v in refs.items()) + ")")
+        if top >= MARGIN and top < 1:
+            text += (f"; it closes {(own - top) / (1 - top):.2f} of what {best} "
+                     "leaves to the expert")
     elif top >= own + MARGIN:
-        text = f"verdict: {who} ({own:.3f}) does worse than {best} ({top:.3f})"
+        text = (f"verdict: {who} ({own:.3f}) does worse than {best} ({top:.3f}); "
+                f"closest: {near} ({at:.3f})")
     else:
         text = (f"verdict: {best} does as well ({top:.3f} against {own:.3f}): this "
                 "task does not tell the learned reward from it")
     if norm.get("poly_baseline") is not None:
         text += f"; the polynomial baseline {norm['poly_baseline']:.3f}"
     return text
+
+
+_EPIC_SCALE = {"shaped_true": "true reward shaped and scaled",
+               "random_control": "random control",
+               "poly_baseline": "polynomial baseline"}
+
+
+def _epic(d, ci) -> str:
+    """An EPIC distance with its interval, ``0.424 [0.401, 0.447]``."""
+    text = _num(d, "{:.3f}")
+    return text if d is None or not ci else f"{text} [{ci[0]:.3f}, {ci[1]:.3f}]"
 
 
 def format_summary(row: dict) -> str:
@@ -195,6 +235,8 @@ def format_summary(row: dict) -> str:
         if k in row["returns"]:
             n = "" if norm.get(k) is None else f"{norm[k]:.3f}"
             lines.append(f"{label:<36}{fmt(row['returns'][k]):>18}{n:>12}")
+    if row.get("action_cost") and any(k in row["returns"] for k in REFERENCES):
+        lines.append("(every control keeps the learned action cost)")
     if (v := verdict(row)) is not None:
         lines += ["", v]
     if row.get("features") is None:  # no reward to compare with the true one
@@ -202,8 +244,17 @@ def format_summary(row: dict) -> str:
     lines += [
         "",
         f"reward vs true: corr(expert states)={_num(row['corr_expert'], '{:.3f}')}  "
-        f"corr(grid)={_num(row['corr_grid'], '{:.3f}')}  EPIC={_num(row['epic'], '{:.3f}')}",
+        f"corr(grid)={_num(row['corr_grid'], '{:.3f}')}  "
+        f"EPIC={_epic(row.get('epic'), row.get('epic_ci'))}",
     ]
+    scale = row.get("epic_scale") or {}
+    marks = [(label, scale[k]) for k, label in _EPIC_SCALE.items()
+             if (scale.get(k) or {}).get("epic") is not None]
+    if row.get("epic") is not None and marks:
+        lines.append("EPIC's scale (0: the same reward up to shaping and scale; 0.707: "
+                     "uncorrelated; 1: opposite): " + ", ".join(
+                         f"{label} {_epic(m['epic'], m.get('epic_ci'))}"
+                         for label, m in marks))
     if row["corr_grid"] is None and row["epic"] is None:
         spec = envs.get_spec(row["env"])
         if spec.state_reward is None and spec.transition_reward is None:

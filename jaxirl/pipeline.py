@@ -40,6 +40,7 @@ from jaxirl.errors import UserError
 from jaxirl.families.action_cost import ACTION_COST, with_action_cost
 from jaxirl.families.base import RewardFamily
 from jaxirl.irl import IRL, Expert, frozen, make_irl
+from jaxirl.provenance import EXPERT_CODE, code_hash
 from jaxirl.seeds import run_keys
 
 
@@ -54,19 +55,16 @@ class RunData(NamedTuple):
     fit_obs: np.ndarray  # [M, d] the states the features are fitted on (supported ones)
 
 
-# Bump when the recording of demonstrations changes, so no cache outlives a fix.
-DEMOS_CACHE_VERSION = 3  # 3: brax/inverted_pendulum defaults to the positional backend
-
-
 def demos_path(cfg) -> str:
     """Where the cached expert's demonstrations of ``cfg`` live.
 
     The name carries a hash of what made them (the expert's ``PPOConfig`` for the PPO
-    demonstrator, and ``DEMOS_CACHE_VERSION``), so a tuned expert config or a fixed
-    recorder never reuses old demonstrations.
+    demonstrator, and the hash of the code that trains and records an expert,
+    ``provenance.code_hash(EXPERT_CODE)``), so a tuned expert config or any change to
+    that code never reuses old demonstrations.
     """
     who = "" if cfg.demonstrator == "ppo" else f"-{cfg.demonstrator}"
-    made_by = {"version": DEMOS_CACHE_VERSION, "demonstrator": cfg.demonstrator}
+    made_by = {"code": code_hash(EXPERT_CODE), "demonstrator": cfg.demonstrator}
     if cfg.demonstrator == "ppo":
         made_by["ppo"] = dataclasses.asdict(experts.expert_config(cfg.env))
     digest = hashlib.sha1(

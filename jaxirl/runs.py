@@ -34,20 +34,54 @@ from jaxirl.methods import (
 from jaxirl.methods.shared import sweep_seeds
 from jaxirl.methods.poly import baseline as poly_baseline
 from jaxirl.pipeline import index, stack
+from jaxirl.provenance import provenance
 from jaxirl.run_config import RunConfig
 from jaxirl.seeds import run_keys
 
 
 # ---------------------------------------------------------------------- one run
-def _prepare_dir(cfg: RunConfig, resume: bool) -> None:
-    if not resume:
-        if os.path.exists(cfg.out) and os.listdir(cfg.out):
+PROVENANCE = "provenance.json"
+
+
+def _claim(out: str, cfg: RunConfig) -> bool:
+    """Whether this process claimed ``out`` for ``cfg``: created if absent, empty, and
+    its ``config.json`` written by this process first (an exclusive create, so of two
+    runs that chose it at once one claims it)."""
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"cannot create the run directory {out}: {e.strerror or e}"
+                        ) from None
+    if os.listdir(out):
+        return False
+    config = dataclasses.replace(cfg, out=out).to_dict()
+    return checkpoint.atomic_write_json(os.path.join(out, "config.json"), config,
+                                        exclusive=True)
+
+
+def _prepare_dir(cfg: RunConfig, resume: bool, next_free: bool) -> RunConfig:
+    """``cfg`` with the run directory it claimed (``resume``: its own). Where
+    ``cfg.out`` is taken, ``next_free`` claims the first free of ``<out>-1``,
+    ``<out>-2``, ... instead of refusing."""
+    if resume:  # code other than the run's own continues it: the record says so
+        made = outputs.read_json(cfg.out, PROVENANCE)
+        now = provenance()
+        if made is not None and made.get("source_hash") != now["source_hash"]:
+            now["resumed_from"] = made
+            checkpoint.atomic_write_json(os.path.join(cfg.out, PROVENANCE), now)
+        return cfg
+    out, n = cfg.out, 0
+    while not _claim(out, cfg):
+        if not next_free:
             raise UserError(
                 f"run directory {cfg.out} exists and is not empty; resume it with "
                 f"--resume {cfg.out} or choose another --out"
             )
-        os.makedirs(cfg.out, exist_ok=True)
-        checkpoint.atomic_write_json(os.path.join(cfg.out, "config.json"), cfg.to_dict())
+        n += 1
+        out = f"{cfg.out}-{n}"
+    cfg = dataclasses.replace(cfg, out=out)
+    checkpoint.atomic_write_json(os.path.join(out, PROVENANCE), provenance())
+    return cfg
 
 
 def _progress(total, initial, desc, enabled):
@@ -96,27 +130,34 @@ def _expert_returns(data) -> dict:
 
 
 def _evaluate(cfg, lr, final, data, submit) -> dict[str, Any]:
-    """Every policy's true return for a learned reward ``lr`` (``LearnedReward``):
-    the IRL policy, a fresh policy, the controls. ``submit`` runs each policy's
-    episodes (on a worker thread while the next policy trains: the returns are then
-    ``Future`` s); the numbers are the same (every evaluation has its own seeds)."""
+    """``(returns, controls, curve)``: every policy's true return for a learned reward
+    ``lr`` (``LearnedReward``): the IRL policy, a fresh policy, the controls
+    (``jaxirl.scoring.control_rewards``); the controls' rewards; the fresh policy's
+    true rollout return after each epoch. ``submit`` runs each policy's episodes (on
+    a worker thread while the next policy trains: the returns are then ``Future`` s);
+    the numbers are the same (every evaluation has its own seeds)."""
     machine = lr.machine
 
     def ev(st, role):
         return submit(lambda: summarise_returns(
             scoring.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)))
 
-    fresh = pipeline.train_fresh(machine, cfg, lr.rewards, [cfg.seed], data.expert)
+    curve: list[float] = []  # the fresh policy's true rollout return, every epoch
+    fresh = pipeline.train_fresh(
+        machine, cfg, lr.rewards, [cfg.seed], data.expert,
+        callbacks=[lambda e, m, _: curve.append(float(m["rollout_return"][0]))])
     ret = {"irl_policy": ev(final, "irl_policy"),
            "learned_reward_policy": ev(fresh, "fresh")}
+    controls = {}
     if cfg.controls:
         keys = run_keys(cfg.seed)
-        const, rand = lr.controls(index(lr.rewards, 0), keys.random_weights)
-        for name, params in (("constant_control", const), ("random_control", rand)):
+        controls = lr.controls(index(lr.rewards, 0), keys.random_weights,
+                               cfg.spec.terminates)
+        for name, params in controls.items():
             st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
                                       data.expert, keys=[keys.control])
             ret[name] = ev(st, "control")
-    return ret
+    return ret, controls, curve
 
 
 def _normalised(returns: dict) -> dict[str, float | None]:
@@ -139,15 +180,24 @@ def _scores(cfg, method: Method, s: Setup, final, data, timings,
             lr = method.learned_reward(cfg, s, final)
             learned = index(lr.rewards, 0)
             checkpoint.save_reward(cfg.out, learned, method.meta(cfg))
-            returns = _evaluate(cfg, lr, final._replace(reward_params=lr.rewards), data,
-                                submit)
+            returns, controls, curve = _evaluate(
+                cfg, lr, final._replace(reward_params=lr.rewards), data, submit)
             agreement = scoring.agreements(cfg, stack([learned]), data)[0]
+            agreement["epic_scale"] = scoring.epic_scale(
+                cfg, data, controls.get("random_control"))
         else:
             ev, _ = scored_returns(method, cfg, s, final, data, [cfg.seed])
             returns = {method.scored_policy: summarise_returns(ev[0])}
         returns = {"expert": _expert_returns(data), **returns}
         returns["random_policy"] = submit(lambda: summarise_returns(
             scoring.random_policy_returns(cfg, cfg.eval_episodes)))
+        if cfg.spec.still_actions(1) is not None:
+            returns["still_policy"] = submit(lambda: summarise_returns(
+                scoring.still_policy_returns(cfg, cfg.eval_episodes)))
+        if learned is not None:  # trained while the evaluations play their episodes
+            t2 = time.perf_counter()
+            true_curve = scoring.true_reward_curve(lr.machine, cfg)
+            timings["learnability_s"] = time.perf_counter() - t2
         timings["eval_s"] = time.perf_counter() - t1
         if side is not None:
             t1 = time.perf_counter()
@@ -156,22 +206,33 @@ def _scores(cfg, method: Method, s: Setup, final, data, timings,
         t1 = time.perf_counter()
         returns = overlap.resolved(returns)
         timings["eval_wait_s"] = time.perf_counter() - t1
+        if learned is not None:
+            agreement["learnability"] = scoring.learnability(
+                curve, true_curve, returns["random_policy"]["mean"],
+                returns["expert"]["mean"])
     finally:
         if worker is not None:
             worker.shutdown(wait=True, cancel_futures=True)
     if baseline is not None:
         returns["poly_baseline"] = baseline["learned_reward_policy"]
+        if "epic_scale" in agreement:
+            agreement["epic_scale"]["poly_baseline"] = {
+                k: baseline.get(k) for k in ("epic", "epic_ci")}
     return returns, learned, agreement, baseline
 
 
 def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
-        log: Callable[[str], Any] = print) -> dict:
+        log: Callable[[str], Any] = print, next_free: bool = False) -> dict:
     """Runs (or resumes) one run of ``cfg.method`` in ``cfg.out``; returns its row.
 
     Nothing is created on a bad input (``UserError`` and the data errors are raised
-    before the run directory exists). The directory holds ``config.json``,
-    ``metrics.jsonl``, ``checkpoint.msgpack``, ``table_row.json``, the learned reward
-    (``reward.msgpack``/``reward.json``) where the method leaves one, and its figures.
+    before the run directory exists). The directory is claimed when the run starts
+    (``next_free``: where ``cfg.out`` is taken, the first free ``<out>-<n>``; the
+    row's ``run_dir`` says which), so runs started at once each get their own. It
+    holds ``config.json``, ``provenance.json`` (``jaxirl.provenance``: the code and
+    the machine that made it), ``metrics.jsonl``, ``checkpoint.msgpack``,
+    ``table_row.json``, the learned reward (``reward.msgpack``/``reward.json``) where
+    the method leaves one, and its figures.
     """
     method = get_method(cfg.method)
     t0 = time.perf_counter()
@@ -180,7 +241,7 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     data = pipeline.load_data(cfg, log)
     method.check(cfg, data)
     timings["demos_s"] = time.perf_counter() - t0
-    _prepare_dir(cfg, resume)
+    cfg = _prepare_dir(cfg, resume, next_free)
     side = (overlap.Side(poly_baseline, cfg, data) if method.baseline and cfg.baseline
             else None)  # it needs nothing of the setup: it starts first
     try:
@@ -191,6 +252,9 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
         timings["irl_s"] = time.perf_counter() - t1
         returns, learned, agreement, baseline = _scores(cfg, method, s, final, data,
                                                         timings, side)
+    except KeyboardInterrupt as e:  # where to resume: the directory claimed
+        e.run_dir = cfg.out
+        raise
     finally:  # an interrupted run stops the baseline at its next epoch
         if side is not None:
             side.close()
@@ -200,13 +264,16 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     timings["plots_s"] = time.perf_counter() - t1
     last = history[-1] if history else {}
     row = {
-        "env": cfg.spec.name, "method": method.name, "label": method.label,
+        "env": cfg.spec.name, "run_dir": cfg.out, "method": method.name,
+        "label": method.label,
         "features": method.features, "width_method": None, "k": None,
         "k_source": None, "silhouette": None, **s.row,
         "final_gap": None if last.get("gap") is None else float(last["gap"]),
         "returns": returns, "normalised": _normalised(returns), **agreement,
-        "scored_policy": method.scored_policy, "poly_baseline": baseline,
+        "scored_policy": method.scored_policy, "action_cost": cfg.action_cost,
+        "poly_baseline": baseline,
         "timings_s": {name: round(v, 2) for name, v in timings.items()},
+        "provenance": outputs.read_json(cfg.out, PROVENANCE),
     }
     checkpoint.atomic_write_json(os.path.join(cfg.out, "table_row.json"), row)
     return row

@@ -19,10 +19,11 @@ import numpy as np
 from envs.episodes import evaluate_policy
 from envs.gymnasium_adapter import as_numpy_policy
 from jaxirl import distributed, ppo
-from jaxirl.evaluation import reward_agreement
+from jaxirl.evaluation import reward_agreement, shaped_true_epic
 from jaxirl.families import ActionCostParams
-from jaxirl.pipeline import Machine, RunData, index
-from jaxirl.seeds import eval_seed
+from jaxirl.pipeline import Machine, RunData, index, stack
+from jaxirl.ppo.rollout import first_episode_weights, first_episodes_return
+from jaxirl.seeds import eval_seed, run_keys
 
 
 @functools.lru_cache(maxsize=16)
@@ -71,6 +72,68 @@ def random_policy_returns(cfg, episodes: int) -> np.ndarray:
                            episodes, seed=eval_seed("random"))
 
 
+@functools.lru_cache(maxsize=8)
+def _true_reward_program(static, epochs: int) -> Callable:
+    """The jitted ``key -> [epochs]``: PPO of ``static``'s settings trained on the
+    environment's true reward, and after each epoch of its updates the true return of
+    a rollout (as the IRL step measures ``rollout_return``)."""
+    ppo_init, ppo_train = ppo.make_ppo(static.env_name, static.ppo)  # the true reward
+    roll = ppo.make_rollout(static.env_name, static.ppo, static.rollout_envs,
+                            static.rollout_steps)
+
+    def epoch(state, key):  # one epoch of PPO updates, then its rollout's return
+        state, _ = ppo_train(state, None)
+        traj = roll(state, key)
+        return state, first_episodes_return(traj, first_episode_weights(traj))
+
+    def curve(key):
+        k_ppo, key = jax.random.split(key)  # the initial policy a fresh one gets
+        keys = jax.random.split(key, epochs)
+        return jax.lax.scan(epoch, ppo_init(k_ppo), keys)[1]
+
+    return jax.jit(curve)
+
+
+def true_reward_curve(machine: Machine, cfg) -> np.ndarray:
+    """``[cfg.fresh_budget]``: PPO on the true reward with ``machine``'s settings and
+    a fresh policy's budget and initial policy, its true rollout return after every
+    epoch."""
+    key = run_keys(cfg.seed).fresh
+    return np.asarray(_true_reward_program(machine.static, cfg.fresh_budget)(key))
+
+
+def learnability(fresh_curve, true_curve, random: float, expert: float | None
+                 ) -> dict:
+    """How fast a fresh policy learns the task from the learned reward, against PPO
+    on the true reward with the same settings, budget and initial policy: each one's
+    true rollout return after every epoch (``fresh``, ``true_reward``) and
+    ``auc_ratio``, the area under the normalised fresh curve over the area under the
+    true-reward one (1: the learned reward teaches as fast as the true one; a reward
+    that is right but slow to learn is below 1 however well its final policy does).
+    ``auc_ratio`` is None where the normalisation or the true-reward area is 0
+    (curves from ``pipeline.train_fresh``'s ``rollout_return`` and
+    ``true_reward_curve``)."""
+    fresh = np.asarray(fresh_curve, np.float64)
+    true = np.asarray(true_curve, np.float64)
+    ratio = None
+    if expert is not None and expert != random:
+        a, b = ((c - random) / (expert - random) for c in (fresh, true))
+        ratio = float(a.sum() / b.sum()) if b.sum() > 0 else None
+    return {"fresh": fresh.tolist(), "true_reward": true.tolist(), "auc_ratio": ratio}
+
+
+def still_policy_returns(cfg, episodes: int) -> np.ndarray | None:
+    """``[episodes]`` returns of the policy that does nothing (``EnvSpec.
+    still_actions``: action 0, or the no-op), or None where the environment has no
+    such action. A reference beside random actions: where acting costs, doing nothing
+    can earn most of the normalised range (brax's reacher)."""
+    spec = cfg.spec
+    if spec.still_actions(1) is None:
+        return None
+    return evaluate_policy(spec, lambda obs: spec.still_actions(len(obs)), episodes,
+                           seed=eval_seed("still"))
+
+
 def normalised(score: float | None, random: float, expert: float | None) -> float | None:
     """``(score - random) / (expert - random)``, as the imitation library reports it."""
     if score is None or expert is None or expert == random:
@@ -90,24 +153,51 @@ def agreements(cfg, rewards, data: RunData) -> list[dict]:
     ], n)
 
 
-def control_rewards(learned, key):
-    """``(constant, random)`` control rewards shaped like a linear family's ``learned``
-    reward (fields ``weights``, ``bias``, optionally ``mask``): weights 0 and bias 1;
-    random normal weights scaled to the learned weights' norm, with the learned bias
-    (0 unless absorbing states trained it: then the control has the learned value of
-    ending an episode, and only the shape of the reward is random). Eager: under one
-    ``jax.jit`` XLA fuses the norms with their neighbours and the random weights
-    differ in their last bits. An action-cost reward's controls are its base's, with
-    no action cost."""
+CONTROLS = ("bias_control", "flipped_bias_control", "random_control")
+
+
+def epic_scale(cfg, data: RunData, random_reward=None) -> dict:
+    """The rows that put a learned reward's EPIC distance on a scale, computed on the
+    same kind of sample: ``shaped_true`` (the true reward scaled and shaped by a random
+    potential: about 0) and, given the random control's reward, ``random_control``
+    (about 0.707, uncorrelated); each ``{"epic", "epic_ci"}``."""
+    out = {"shaped_true": shaped_true_epic(cfg.env, data.transitions, seed=cfg.seed)}
+    if random_reward is not None:
+        agree = agreements(cfg, stack([random_reward]), data)[0]
+        out["random_control"] = {k: agree[k] for k in ("epic", "epic_ci")}
+    return out
+
+
+def control_rewards(learned, key, flip: bool = False) -> dict:
+    """The controls of a linear family's ``learned`` reward (fields ``weights``,
+    ``bias``, optionally ``mask``), each the learned reward less what its state
+    weights learned:
+
+    - ``bias_control``: state weights 0, the learned bias kept (0 unless absorbing
+      states trained it: then it is the learned value of ending an episode);
+    - ``flipped_bias_control`` (with ``flip``, where episodes terminate, and only if
+      the bias is not 0): the same with the bias negated, so that neither sign of a
+      constant reward (surviving paid, or ending paid) is missing from the controls;
+    - ``random_control``: random normal state weights scaled to the learned weights'
+      norm, the learned bias kept (only the reward's shape is random).
+
+    An action-cost reward (``ActionCostParams``) keeps its learned action cost in
+    every control: the controls are its base's. Eager: under one ``jax.jit`` XLA
+    fuses the norms with their neighbours and the random weights differ in their last
+    bits.
+
+    Returns:
+      ``{name: params}`` in ``CONTROLS``' order.
+    """
     if isinstance(learned, ActionCostParams):
-        zero = jnp.zeros_like(learned.weights)
-        const, rand = control_rewards(learned.base, key)
-        return (learned._replace(base=const, weights=zero),
-                learned._replace(base=rand, weights=zero))
-    const = learned._replace(
-        weights=jnp.zeros_like(learned.weights), bias=jnp.ones_like(learned.bias)
-    )
+        return {name: learned._replace(base=base)
+                for name, base in control_rewards(learned.base, key, flip).items()}
+    const = learned._replace(weights=jnp.zeros_like(learned.weights))
+    out = {"bias_control": const}
+    if flip and bool(jnp.any(learned.bias != 0)):
+        out["flipped_bias_control"] = const._replace(bias=-learned.bias)
     scale = float(jnp.linalg.norm(learned.weights)) or 1.0
     w = jax.random.normal(key, learned.weights.shape) * getattr(learned, "mask", 1.0)
-    rand = learned._replace(weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
-    return const, rand
+    out["random_control"] = learned._replace(
+        weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
+    return out

@@ -28,10 +28,12 @@ def run_keys(seed: int) -> RunKeys:
 
 _EVAL_SEEDS = {
     "irl_policy": 10_001, "fresh": 10_002, "control": 10_003, "random": 10_004,
+    "still": 10_005,
 }
 
 
 def eval_seed(role: str) -> int:
     """Base seed of the evaluation episodes of a policy in ``role`` (``irl_policy``,
-    ``fresh``, ``control``, ``random``): the same episodes for a run and a sweep."""
+    ``fresh``, ``control``, ``random``, ``still``): the same episodes for a run and a
+    sweep."""
     return _EVAL_SEEDS[role]

@@ -83,9 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     cfg = None
     try:
         cfg = _resumed_config(args.resume) if args.resume else config_from_args(args)
-        row = runs.run(cfg, resume=bool(args.resume), progress=not args.quiet)
-    except KeyboardInterrupt:
-        where = cfg.out if cfg is not None else "<run dir>"
+        row = runs.run(cfg, resume=bool(args.resume), progress=not args.quiet,
+                       next_free=args.out is None and not args.resume)
+    except KeyboardInterrupt as e:
+        where = getattr(e, "run_dir", cfg.out if cfg is not None else "<run dir>")
         print(f"\ninterrupted; continue with: python -m jaxirl.train --resume {where}",
               file=sys.stderr)
         return 130
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(outputs.format_summary(row))
-    print(f"\nrun directory: {cfg.out}  ({row['timings_s']['total_s']:.0f} s)")
+    print(f"\nrun directory: {row['run_dir']}  ({row['timings_s']['total_s']:.0f} s)")
     return 0
 
 

@@ -131,15 +131,40 @@ def test_a_saved_action_cost_reward_loads_and_needs_the_actions(states, tmp_path
                                reward(p.base, s), rtol=1e-6)
 
 
-def test_controls_have_no_action_cost(states):
+def test_every_control_keeps_the_learned_action_cost_and_bias(states):
     p = _params(states)
-    const, rand = scoring.control_rewards(p, jax.random.key(0))
-    assert isinstance(const, ActionCostParams) and isinstance(rand, ActionCostParams)
-    np.testing.assert_array_equal(const.weights, 0.0)
-    np.testing.assert_array_equal(rand.weights, 0.0)
-    c_base, r_base = scoring.control_rewards(p.base, jax.random.key(0))
-    np.testing.assert_array_equal(const.base.weights, c_base.weights)
-    np.testing.assert_array_equal(rand.base.weights, r_base.weights)
+    p = p._replace(base=p.base._replace(bias=jnp.float32(0.7),
+                                        weights=jnp.asarray([0.5, -1.0, 2.0])))
+    controls = scoring.control_rewards(p, jax.random.key(0), flip=True)
+    assert list(controls) == ["bias_control", "flipped_bias_control", "random_control"]
+    base = scoring.control_rewards(p.base, jax.random.key(0), flip=True)
+    s, a = states[:6], np.full((6, 2), 1.5, np.float32)
+    for name, c in controls.items():
+        assert isinstance(c, ActionCostParams)
+        np.testing.assert_array_equal(c.weights, p.weights)  # the learned cost, -2
+        np.testing.assert_array_equal(c.base.weights, base[name].weights)
+        # the control's reward is its state reward plus the learned reward's cost
+        np.testing.assert_allclose(reward(c, inputs(s, a)) - reward(c.base, s),
+                                   reward(p, inputs(s, a)) - reward(p.base, s),
+                                   rtol=1e-6)
+    # the bias control: state weights 0, the learned bias; its twin negates the bias
+    np.testing.assert_array_equal(controls["bias_control"].base.weights, 0.0)
+    np.testing.assert_allclose(reward(controls["bias_control"].base, s), 0.7)
+    np.testing.assert_allclose(reward(controls["flipped_bias_control"].base, s), -0.7)
+    # the random control: the learned bias and the learned weights' norm, a new shape
+    rand = controls["random_control"].base
+    assert rand.bias == p.base.bias
+    np.testing.assert_allclose(np.linalg.norm(rand.weights),
+                               np.linalg.norm(p.base.weights), rtol=1e-5)
+
+
+def test_no_negated_twin_without_termination_or_without_a_bias(states):
+    p = _params(states).base
+    assert list(scoring.control_rewards(p, jax.random.key(0), flip=True)) == [
+        "bias_control", "random_control"]  # bias 0: the twin would be the same
+    p = p._replace(bias=jnp.float32(0.7))
+    assert list(scoring.control_rewards(p, jax.random.key(0), flip=False)) == [
+        "bias_control", "random_control"]
 
 
 def test_action_cost_on_discrete_actions_is_a_one_line_error(demo_file, tmp_path):

@@ -30,5 +30,5 @@ def test_relevance_learns_a_reward_among_distractors(tmp_path) -> None:
     (row,) = rec["results"]
     assert row["env"] == "reach/d12-r2" and row["per_seed"] == [row["worst"]]
     assert row["worst"] >= 0.85
-    assert row["constant_control"] < 0.5
+    assert row["bias_control"] < 0.5
     assert rec["epoch_cost_s"]["12"] > 0 and rec["commit"] and rec["command"]

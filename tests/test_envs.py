@@ -403,3 +403,38 @@ def test_vmapped_ppo_does_not_hang():
     )
     assert proc.returncode == 0, proc.stderr[-1000:]
     assert "(2, 5)" in proc.stdout
+
+
+@pytest.mark.parametrize("name,still", [
+    ("Pendulum-v1", np.zeros((3, 1), np.float32)),  # torque 0 lies within [-2, 2]
+    ("MountainCarContinuous-v0", np.zeros((3, 1), np.float32)),
+    ("Acrobot-v1", np.full(3, 1, np.int32)),  # torque 0 of {-1, 0, +1}
+    ("MountainCar-v0", np.full(3, 1, np.int32)),  # no push
+    ("seals/MountainCar-v0", np.full(3, 1, np.int32)),
+    ("CartPole-v1", None),  # left or right: no action does nothing
+    ("seals/CartPole-v0", None),
+])
+def test_the_still_policy_plays_the_action_that_does_nothing(name, still):
+    got = envs.get_spec(name).still_actions(3)
+    if still is None:
+        assert got is None
+    else:
+        np.testing.assert_array_equal(got, still)
+        assert got.dtype == still.dtype
+
+
+def test_no_still_action_where_the_bounds_exclude_zero():
+    import dataclasses
+
+    spec = dataclasses.replace(envs.get_spec("Pendulum-v1"), action_bounds=(0.5, 2.0))
+    assert spec.still_actions(2) is None
+
+
+def test_the_still_policy_of_mountain_car_never_reaches_the_goal():
+    from jaxirl import scoring
+    from jaxirl.run_config import RunConfig
+
+    cfg = RunConfig(env="MountainCar-v0")
+    # -1 a step for all 200 steps: no push never climbs out of the valley
+    np.testing.assert_array_equal(scoring.still_policy_returns(cfg, 3), -200.0)
+    assert scoring.still_policy_returns(RunConfig(env="CartPole-v1"), 3) is None

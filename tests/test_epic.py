@@ -107,3 +107,35 @@ def test_epic_is_defined_on_seals_thanks_to_random_coverage(demo_file):
     )
     assert agree["epic"] is not None and anti["epic"] is not None
     assert agree["epic"] < 0.6 < anti["epic"]
+
+
+def test_epic_has_a_scale_zero_for_the_shaped_true_reward_and_chance_for_random(
+        demo_file):
+    """The calibration rows every run reports: the true reward shaped by a random
+    potential and scaled is at EPIC 0 (float32 rounding: below 1e-3), and random
+    rewards of the learned reward's shape sit near an uncorrelated reward's
+    sqrt(1/2) = 0.707 (their mean over 12 draws within 0.1 of it: each draw's rho
+    is small but not 0)."""
+    from jaxirl import scoring, widths
+    from jaxirl.evaluation import reward_agreement, shaped_true_epic
+    from jaxirl.pipeline import load_data
+    from jaxirl.run_config import RunConfig
+
+    # CartPole-v1's demonstrations, scored with seals' reward (upright or not)
+    data = load_data(RunConfig(env="CartPole-v1", demos=demo_file).resolved(),
+                     log=lambda _: None)
+    spec = envs.get_spec("seals/CartPole-v0")
+    for seed in (0, 1, 2):
+        zero = shaped_true_epic(spec, data.transitions, seed=seed)
+        assert zero["epic"] < 1e-3, zero
+        assert zero["epic_ci"][0] <= zero["epic"] + 1e-6 and zero["epic_ci"][1] < 1e-3
+    learned = widths.init_rbf(data.expert_obs, 4, "cluster", seed=0)
+    learned = learned._replace(weights=jnp.asarray([1.0, -0.5, 0.3, 2.0]))
+    ds = []
+    for k in range(12):
+        rand = scoring.control_rewards(learned, jax.random.key(k))["random_control"]
+        agree = reward_agreement(spec, rand, data.expert_obs, data.transitions)
+        lo, hi = agree["epic_ci"]
+        assert lo <= agree["epic"] <= hi
+        ds.append(agree["epic"])
+    assert abs(np.mean(ds) - np.sqrt(0.5)) < 0.1, ds

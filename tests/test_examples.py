@@ -28,7 +28,8 @@ def test_custom_env_example_learns_a_reward_that_trains_a_fresh_policy(tmp_path)
     r, random = row["returns"], row["random_return"]
     expert, fresh = r["expert"]["mean"], r["learned_reward_policy"]["mean"]
     assert (fresh - random) / (expert - random) >= 0.8  # normalised return
-    assert fresh > r["constant_control"]["mean"] and fresh > r["random_control"]["mean"]
+    assert fresh > r["bias_control"]["mean"] and fresh > r["random_control"]["mean"]
+    assert fresh > r["still_policy"]["mean"]  # the point mass's action 0
     assert row["corr_expert"] is not None and row["epic"] is not None
     assert os.path.exists(tmp_path / "run" / "expert_vs_learned.png")
 

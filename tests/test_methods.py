@@ -252,8 +252,16 @@ def test_mlp_family_saves_loads_and_controls(tmp_path, run_data):
     f = jaxirl.load_reward(tmp_path)
     x = run_data.expert_obs[:6]
     np.testing.assert_allclose(f(x), jaxirl.reward(p, x), rtol=1e-6)
-    const, rand = mlp_family.control_rewards(p, jax.random.key(1))
-    np.testing.assert_allclose(jaxirl.reward(const, x), 1.0)
+    head = p.net["params"]["Dense_2"]
+    p = p._replace(net={"params": {**p.net["params"], "Dense_2": {
+        **head, "bias": head["bias"] + 0.5}}})  # a learned bias that is not 0
+    controls = mlp_family.control_rewards(p, jax.random.key(1), flip=True)
+    assert list(controls) == ["bias_control", "flipped_bias_control", "random_control"]
+    b = float(p.net["params"]["Dense_2"]["bias"][0])
+    np.testing.assert_allclose(jaxirl.reward(controls["bias_control"], x), b, rtol=1e-6)
+    np.testing.assert_allclose(jaxirl.reward(controls["flipped_bias_control"], x), -b,
+                               rtol=1e-6)
+    rand = controls["random_control"]
     assert not np.allclose(jaxirl.reward(rand, x), jaxirl.reward(p, x))
 
 
@@ -279,7 +287,8 @@ def test_cli_method_writes_the_run_directory(method, demo_file, tmp_path, capsys
     if method == "airl":  # g is saved, loads, and has the controls beside it
         f = jaxirl.load_reward(out)
         assert f(np.zeros((3, 4), np.float32)).shape == (3,)
-        want = {"constant_control", "random_control", "irl_policy"}
+        # CartPole-v1 terminates: both signs of the learned constant beside it
+        want = {"bias_control", "random_control", "irl_policy"}
         assert want <= set(row["returns"])
     else:
         assert not (out / "reward.msgpack").exists()

@@ -2,10 +2,9 @@
 
 Parity copies the port's float32 state into ``env.unwrapped.state`` (float64) before
 every step and compares one step of each; seals/MountainCar-v0 is compared with
-``FixedHorizonMountainCar`` (and with seals itself where seals is installed).
+``FixedHorizonMountainCar`` (tests/test_seals.py compares both with seals itself).
 """
 
-import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -150,27 +149,6 @@ def test_seals_absorbs_at_the_goal_in_gymnasium_and_the_port():
     np.testing.assert_array_equal(next_obs[after], obs[after])  # frozen
 
 
-def test_fixed_horizon_wrapper_equals_seals_itself():
-    seals = pytest.importorskip("seals")  # noqa: F841 (registers seals/*)
-    rng = np.random.default_rng(0)
-    for episode in range(10):
-        real = gym.make("seals/MountainCar-v0")
-        mine = make_gymnasium("seals/MountainCar-v0")
-        o_real, _ = real.reset(seed=episode)
-        o_mine, _ = mine.reset(seed=episode)
-        np.testing.assert_array_equal(o_real, o_mine)
-        for _ in range(200):
-            if episode % 2:
-                a = int(mountain_car.energy_policy(o_real[None])[0])
-            else:
-                a = int(rng.integers(3))
-            o_real, *rest_real = real.step(a)[:4]
-            o_mine, *rest_mine = mine.step(a)[:4]
-            np.testing.assert_array_equal(o_real, o_mine)
-            assert o_real.dtype == o_mine.dtype and rest_real == rest_mine
-        assert rest_real[2]  # truncated at 200
-
-
 @pytest.mark.parametrize("name", NAMES)
 def test_training_env_scans_under_jit_and_truncates_at_the_time_limit(name):
     spec = envs.get_spec(name)
@@ -288,3 +266,5 @@ def test_absorbing_states_make_a_reward_that_reaches_the_goal(tmp_path):
     bias = json.loads(open(out / "metrics.jsonl").readlines()[-1])["reward_params"]["bias"]
     assert bias < 0 and min(live) < 1.0
     assert row["returns"]["learned_reward_policy"]["mean"] >= 85.0, row["returns"]
+    # the still policy (action 0) never reaches the flag and pays nothing for acting
+    assert row["returns"]["still_policy"] == {"mean": 0.0, "std": 0.0}

@@ -29,7 +29,8 @@ def _seed(seed, fresh, k=3, wall=20.0):
             "returns": {"expert": 500.0, "irl_policy": 400.0 + seed,
                         "learned_reward_policy": 20.0 + 480.0 * (fresh or 0.0),
                         "random_policy": 20.0},
-            "normalised": {"irl_policy": 0.5, "learned_reward_policy": fresh},
+            "normalised": {"irl_policy": 0.5, "learned_reward_policy": fresh,
+                           "bias_control": 0.1, "random_control": 0.2 + 0.1 * seed},
             "corr_expert": 0.5 + 0.1 * seed, "corr_grid": None, "epic": 0.3,
             "wall_s": wall}
 
@@ -60,11 +61,16 @@ def test_headline_comes_from_the_per_seed_figures(site) -> None:
     tmp, args = site
     assert render.main(args) == 0
     readme = (tmp / "README.md").read_text()
-    # fresh policy, CartPole-v1: seeds 0.8, 0.9, 1.0: mean 0.900, population std
-    # sqrt((0.01 + 0 + 0.01) / 3) = 0.0816, worst 0.800
-    assert "| CartPole-v1 | 0,1,2 | 0.900 ± 0.082 (0.800) | 0.500 ± 0.000 |" in readme
-    # Pendulum-v1: one seed has no normalised score: the mean of the other, no worst
-    assert "| Pendulum-v1 | 0,1 | 1.010 ± 0.000 (—) |" in readme
+    # fresh policy, CartPole-v1: seeds 0.8, 0.9, 1.0: IQM (a quarter of 3 seeds trims
+    # none) 0.900, its bootstrap interval, worst 0.800; the best reference is the
+    # random control (0.2, 0.3, 0.4: IQM 0.300, above the bias control's 0.1), and
+    # of the C(6, 3) = 20 splits of the six scores only the observed one puts the
+    # three largest first: p = 1/20; the IRL policy's IQM 0.500
+    lo, hi = render.stats.stratified_bootstrap_ci([0.8, 0.9, 1.0])
+    assert (f"| CartPole-v1 | 3 | 0.900 [{lo:.3f}, {hi:.3f}] (0.800) | "
+            "random-weights control 0.300 | 0.050 | 0.500 |") in readme
+    # Pendulum-v1: one seed has no normalised score: the other's, no worst, no test
+    assert "| Pendulum-v1 | 2 | 1.010 [1.010, 1.010] (—) | — | — |" in readme
     # only the lines between the markers changed
     before, rest = readme.split(render.START + "\n")
     block, after = rest.split(render.END + "\n")
@@ -75,12 +81,12 @@ def test_headline_comes_from_the_per_seed_figures(site) -> None:
             " on 2026-12-18") in block
 
     page = (tmp / "docs" / "results.md").read_text()
-    assert "| CartPole-v1 | 0,1,2 | 0.900 ± 0.082 (0.800) |" in page
+    assert f"| CartPole-v1 | 3 | 0.900 [{lo:.3f}, {hi:.3f}] (0.800) |" in page
     # returns: IRL policy 400, 401, 402 -> 401.0 ± 0.8; corr (expert) 0.5, 0.6, 0.7
     # -> 0.600 ± 0.082; corr (grid) none -> —; K 3,3,3; wall 20 s each
     assert ("| CartPole-v1 | 0,1,2 | 3,3,3 | 500.0 ± 0.0 | 401.0 ± 0.8 | "
-            "452.0 ± 39.2 | 20.0 ± 0.0 | 0.600 ± 0.082 | — | 0.300 ± 0.000 | 20 ± 0 |"
-            ) in page
+            "452.0 ± 39.2 | 20.0 ± 0.0 | 0.600 ± 0.082 | — | 20 ± 0 |") in page
+    assert "(EPIC)" not in page  # no run with EPIC's scale: no EPIC table
     assert "(every run with `--epochs 2`)" in page
     assert "](../results/results.json)" in page  # the data, linked from docs/
     assert "No results files yet." in (tmp / "docs" / "benchmarks.md").read_text()
@@ -102,7 +108,8 @@ def test_check_fails_when_a_figure_changes_and_passes_after_rendering(
     assert "benchmarks.md" not in err  # its text did not change
     assert all(p.read_text() == t for p, t in on_disk.items())  # --check wrote nothing
     assert render.main(args) == 0
-    assert "0.800 ± 0.082 (0.700)" in (tmp / "README.md").read_text()
+    lo, hi = render.stats.stratified_bootstrap_ci([0.8, 0.9, 0.7])
+    assert f"0.800 [{lo:.3f}, {hi:.3f}] (0.700)" in (tmp / "README.md").read_text()
     assert render.main([*args, "--check"]) == 0
 
 
@@ -134,7 +141,7 @@ def test_only_results_json_is_the_readme_s(site) -> None:
     page = (tmp / "docs" / "results.md").read_text()
     assert "## Normalised returns (`results-acrobot.json`)" in page
     assert "## Returns (`results.json`)" in page
-    assert "| Acrobot-v1 | 0 | 0.250 ± 0.000 (0.250) |" in page
+    assert "| Acrobot-v1 | 1 | 0.250 [0.250, 0.250] (0.250) |" in page
     assert "Acrobot-v1" not in (tmp / "README.md").read_text()
 
 
@@ -282,6 +289,9 @@ def test_results_script_writes_every_seed_of_finished_runs(tmp_path) -> None:
     """``benchmarks/results.py --json`` over runs that are there (nothing trains): the
     table_row.json figures per seed, the options passed through, the provenance; then
     the README's table from it."""
+    from jaxirl.provenance import provenance
+
+    made_by = provenance()  # runs of this code: results.py reuses them
     out = tmp_path / "runs"
     for seed, fresh in ((0, 450.0), (1, 500.0)):
         row = {"env": "CartPole-v1", "method": "rbf", "k": 2 + seed,
@@ -290,7 +300,10 @@ def test_results_script_writes_every_seed_of_finished_runs(tmp_path) -> None:
                            "random_policy": {"mean": 20.0, "std": 8.0}},
                "normalised": {"learned_reward_policy": (fresh - 20.0) / 480.0},
                "corr_expert": None, "corr_grid": None, "epic": None,
-               "timings_s": {"irl_s": 10.0, "total_s": 30.0 + seed}}
+               "timings_s": {"irl_s": 10.0, "total_s": 30.0 + seed},
+               "learnability": {"fresh": [1.0], "true_reward": [2.0],
+                                "auc_ratio": 0.5 + 0.25 * seed},
+               "provenance": made_by}
         (out / f"CartPole-v1-s{seed}").mkdir(parents=True)
         (out / f"CartPole-v1-s{seed}" / "table_row.json").write_text(json.dumps(row))
     path = tmp_path / "results" / "results.json"
@@ -305,14 +318,43 @@ def test_results_script_writes_every_seed_of_finished_runs(tmp_path) -> None:
                   "returns": {"expert": 500.0, "learned_reward_policy": 450.0,
                               "random_policy": 20.0},
                   "normalised": {"learned_reward_policy": 430.0 / 480.0},
-                  "corr_expert": None, "corr_grid": None, "epic": None, "wall_s": 30.0}
+                  "corr_expert": None, "corr_grid": None, "epic": None,
+                  "epic_ci": None, "epic_scale": None,
+                  "learnability": {"fresh": [1.0], "true_reward": [2.0],
+                                   "auc_ratio": 0.5},
+                  "wall_s": 30.0, "source_hash": made_by["source_hash"]}
+    assert rec["source_hash"] == made_by["source_hash"]
+    assert rec["cpu"]["model"] and "numpy" in rec["versions"]
     assert s1["seed"] == 1 and s1["k"] == 3 and s1["wall_s"] == 31.0
     readme = tmp_path / "README.md"
     readme.write_text(README.format(render.START, render.END))
     assert render.main(["--results", str(path.parent), "--readme", str(readme),
                         "--docs", str(tmp_path / "docs")]) == 0
-    # (430 / 480, 1): mean 0.948, std 0.052, worst 0.896
-    assert "| CartPole-v1 | 0,1 | 0.948 ± 0.052 (0.896) |" in readme.read_text()
+    # (430 / 480, 1): IQM (nothing trimmed of 2) 0.948, worst 0.896; learnability
+    # 0.5 and 0.75: IQM 0.625
+    lo, hi = render.stats.stratified_bootstrap_ci([430.0 / 480.0, 1.0])
+    assert (f"| CartPole-v1 | 2 | 0.948 [{lo:.3f}, {hi:.3f}] (0.896) | — | — | 0.625 |"
+            in readme.read_text())
+
+
+def test_epic_stands_beside_its_scale_with_its_rank_correlation(site) -> None:
+    tmp, args = site
+    rec = _results()
+    for i, r in enumerate(rec["rows"]["CartPole-v1"]):  # EPIC falls as the score rises
+        r["epic"] = 0.5 - 0.1 * i
+        r["epic_scale"] = {"shaped_true": {"epic": 0.001},
+                           "random_control": {"epic": 0.70 + 0.01 * i},
+                           "poly_baseline": {"epic": 0.6}}
+    for r in rec["rows"]["Pendulum-v1"]:
+        r["epic"] = None
+    _write(tmp / "results", "results.json", rec)
+    assert render.main(args) == 0
+    page = (tmp / "docs" / "results.md").read_text()
+    lo, hi = render.stats.stratified_bootstrap_ci([0.5, 0.4, 0.3])
+    assert (f"| CartPole-v1 | 0.400 [{lo:.3f}, {hi:.3f}] | 0.001 | 0.710 | 0.600 |"
+            in page)
+    # EPIC 0.5, 0.4, 0.3 against 0.8, 0.9, 1.0 (Pendulum has no EPIC): ranks reversed
+    assert "every seed of every environment: -1.000." in page
 
 
 def test_the_repository_docs_agree_with_its_results(capsys) -> None:

@@ -14,7 +14,7 @@ from envs.gymnasium_adapter import run_episodes
 from jaxirl import checkpoint, demos, train
 
 RUN_FILES = [
-    "config.json", "bandit.json", "metrics.jsonl", "checkpoint.msgpack", "reward.msgpack",
+    "config.json", "provenance.json", "bandit.json", "metrics.jsonl", "checkpoint.msgpack", "reward.msgpack",
     "reward.json", "table_row.json", "gap.png", "widths.png", "reward_progression.png",
     "expert_vs_learned.png",
 ]
@@ -82,9 +82,11 @@ def test_evaluations_on_the_worker_thread_give_the_inline_numbers(demo_file, tmp
     ta, tb = (json.load(open(tmp_path / d / "table_row.json")) for d in "ab")
     assert ta["returns"] == tb["returns"]
     assert ta["poly_baseline"] == tb["poly_baseline"]
+    # CartPole-v1 terminates (the absorbing state trains a bias): both signs of it;
+    # it has no action that does nothing, so no still policy
+    controls = ["bias_control", "flipped_bias_control", "random_control"]
     assert list(ta["returns"]) == ["expert", "irl_policy", "learned_reward_policy",
-                                   "constant_control", "random_control", "random_policy",
-                                   "poly_baseline"]
+                                   *controls, "random_policy", "poly_baseline"]
 
 
 def test_existing_run_dir_is_not_overwritten(demo_file, tmp_path, capsys):
@@ -131,20 +133,32 @@ def test_the_summary_says_whether_the_reward_beats_the_controls():
     from jaxirl.outputs import verdict
 
     row = {"label": "RBF", "scored_policy": "learned_reward_policy",
-           "normalised": {"learned_reward_policy": 0.99, "constant_control": -0.03,
+           "normalised": {"learned_reward_policy": 0.99, "bias_control": -0.03,
                           "random_control": 0.15, "poly_baseline": 0.97}}
     assert verdict(row) == (
         "verdict: RBF's policy reaches 0.990 of the way from random actions to the "
-        "expert, ahead of both controls (a constant reward -0.030, a random reward "
-        "0.150); the polynomial baseline 0.970")  # a competitor, not a control
-    row["normalised"]["constant_control"] = 1.0
-    assert verdict(row).startswith("verdict: a constant reward does as well (1.000 "
-                                   "against 0.990)")
-    row["normalised"].update(learned_reward_policy=0.41, constant_control=0.0,
-                             random_control=0.9)
-    assert verdict(row).startswith("verdict: RBF's policy (0.410) does worse than a "
-                                   "random reward (0.900)")
+        "expert, ahead of every control and reference (the learned bias alone -0.030, "
+        "random state weights 0.150); it closes 0.99 of what random state weights "
+        "leaves to the expert; the polynomial baseline 0.970")  # not a control
+    row["normalised"]["bias_control"] = 1.0
+    assert verdict(row).startswith("verdict: the learned bias alone does as well "
+                                   "(1.000 against 0.990)")
+    row["normalised"].update(learned_reward_policy=0.41, bias_control=0.0,
+                             random_control=0.9, flipped_bias_control=0.45)
+    assert verdict(row) == (
+        "verdict: RBF's policy (0.410) does worse than random state weights (0.900); "
+        "closest: the learned bias negated (0.450); the polynomial baseline 0.970")
     assert verdict({**row, "normalised": {"learned_reward_policy": 1.0}}) is None
+    # the still policy is a reference too: far above random, it is what to beat
+    row["normalised"] = {"learned_reward_policy": 0.97, "bias_control": 0.80,
+                         "random_control": 0.5, "still_policy": 0.857}
+    assert verdict(row) == (
+        "verdict: RBF's policy reaches 0.970 of the way from random actions to the "
+        "expert, ahead of every control and reference (the learned bias alone 0.800, "
+        "random state weights 0.500, the still policy 0.857); it closes 0.79 of what "
+        "the still policy leaves to the expert")
+    row["normalised"]["learned_reward_policy"] = 0.9
+    assert verdict(row).startswith("verdict: the still policy does as well (0.857")
 
 
 def _bad_pendulum_demos(tmp_path):
@@ -216,10 +230,13 @@ def test_default_command_end_to_end(tmp_path):
     assert row["env"] == "seals/CartPole-v0"
     norm = row["normalised"]
     assert norm["learned_reward_policy"] >= 0.95, row["returns"]
-    assert max(norm["constant_control"], norm["random_control"]) < 0.5, norm
+    # seals/CartPole-v0 never terminates: one bias control, no negated twin; no still
+    # policy (no action does nothing)
+    assert "flipped_bias_control" not in norm and "still_policy" not in norm
+    assert max(norm["bias_control"], norm["random_control"]) < 0.5, norm
     assert row["k"] in (2, 3) and row["k_source"] == "bandit"
     assert "fresh PPO on learned reward" in proc.stdout
-    assert "ahead of both controls" in proc.stdout
+    assert "ahead of every control and reference" in proc.stdout
 
 
 @pytest.mark.parametrize("module", ["train", "sweep"])

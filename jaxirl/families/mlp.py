@@ -93,18 +93,28 @@ def features(params: MLPParams, states: jax.Array) -> jax.Array:
     return reward(params, states)[..., None]
 
 
-def control_rewards(learned: MLPParams, key: jax.Array) -> tuple[MLPParams, MLPParams]:
-    """``(constant, random)`` controls shaped like ``learned``: the head zeroed with
-    bias 1 (reward 1 everywhere), and a freshly initialised network (seeded by
-    ``key``)."""
+def control_rewards(learned: MLPParams, key: jax.Array,
+                    flip: bool = False) -> dict[str, MLPParams]:
+    """The controls of ``learned`` (``jaxirl.scoring.control_rewards``' names): the
+    head's weights zeroed with its learned bias kept (a constant reward, the learned
+    one's level); with ``flip`` that bias negated (where episodes terminate, so both
+    signs of a constant stand beside the learned reward); and a freshly initialised
+    network (seeded by ``key``)."""
     sizes = layer_sizes(learned.net)
     head = f"Dense_{len(sizes) - 1}"
-    layers = dict(learned.net["params"])
-    layers[head] = {"kernel": jnp.zeros_like(layers[head]["kernel"]),
-                    "bias": jnp.ones_like(layers[head]["bias"])}
-    const = learned._replace(net={"params": layers})
-    rand = init_params(key, learned.standardiser, sizes[:-1])
-    return const, rand
+
+    def with_head_bias(bias):
+        layers = dict(learned.net["params"])
+        layers[head] = {"kernel": jnp.zeros_like(layers[head]["kernel"]),
+                        "bias": bias}
+        return learned._replace(net={"params": layers})
+
+    bias = learned.net["params"][head]["bias"]
+    out = {"bias_control": with_head_bias(bias)}
+    if flip and bool(jnp.any(bias != 0)):
+        out["flipped_bias_control"] = with_head_bias(-bias)
+    out["random_control"] = init_params(key, learned.standardiser, sizes[:-1])
+    return out
 
 
 def _meta(p: MLPParams) -> dict:

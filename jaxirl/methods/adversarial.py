@@ -7,7 +7,8 @@ AIRL's ``g``); without normalisation GAIL on seals/CartPole-v0 stalled on most s
 with the harness's discount and constant rate on some. Their default epochs are twice
 the environment's (``epoch_scale``; 10 of 60 updates on seals/CartPole-v0, about 6e5
 environment steps). AIRL's recovered reward ``g`` trains a fresh policy and has
-controls (``g``'s head zeroed with bias 1, and a freshly initialised ``g``); GAIL's
+controls (``g``'s head weights zeroed with its learned bias kept, that bias negated
+where episodes terminate, and a freshly initialised ``g``); GAIL's
 discriminator is a function of the learner's current state-action distribution, not a
 reward meant to transfer: GAIL is scored by the policy trained against it.
 """

@@ -48,12 +48,14 @@ class LearnedReward(NamedTuple):
     Attributes:
       machine: the step that trains fresh policies on it (its IRL step, frozen).
       rewards: the rewards stacked over configurations, on the host.
-      controls: ``(learned, key) -> (constant, random)`` rewards of the controls.
+      controls: ``(learned, key, flip) -> {name: reward}``, the controls' rewards
+        (``jaxirl.scoring.control_rewards``: each the learned reward less what it
+        learned of the state; ``flip`` where episodes terminate).
     """
 
     machine: Any  # jaxirl.pipeline.Machine
     rewards: Any
-    controls: Callable[[Any, Any], tuple[Any, Any]]
+    controls: Callable[[Any, Any, bool], dict[str, Any]]
 
 
 class SweepPart(NamedTuple):
