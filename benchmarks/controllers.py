@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import subprocess
 import sys
@@ -35,7 +34,8 @@ sys.path[0] = ROOT
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.provenance import provenance, write_json  # noqa: E402
+from benchmarks.provenance import finished_row, provenance, write_json  # noqa: E402
+from jaxirl.errors import UserError  # noqa: E402
 
 ENV = "seals/CartPole-v0"
 
@@ -95,16 +95,16 @@ def main(argv=None) -> int:
             for s in (int(x) for x in a.seeds.split(",")):
                 tag = "" if fresh_epochs is None else f"-f{fresh_epochs}"
                 run_dir = os.path.join(a.out, f"{name}-{g}{tag}-s{s}")
-                row = os.path.join(run_dir, "table_row.json")
-                if not os.path.exists(row):
+                row = finished_row(run_dir)
+                if row is None:
                     subprocess.run(
                         [sys.executable, "-m", "jaxirl.train", "--env", ENV, "--demos",
                          path, "--geometry", g, "--seed", str(s), "--quiet",
                          "--eval-episodes", str(a.eval_episodes), "--out", run_dir,
                          *extra],
                         cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-                with open(row) as f:
-                    rets.append(json.load(f)["returns"]["learned_reward_policy"]["mean"])
+                    row = finished_row(run_dir)
+                rets.append(row["returns"]["learned_reward_policy"]["mean"])
             share = [r / demo_return for r in rets]
             results.append({"controller": name, "demonstrator_return": demo_return,
                             "geometry": g, "fresh_epochs": fresh_epochs,
@@ -121,4 +121,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except UserError as e:  # a finished run of other code (finished_row)
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -42,7 +42,8 @@ sys.path[0] = ROOT
 
 import numpy as np  # noqa: E402
 
-from benchmarks.provenance import provenance, write_json  # noqa: E402
+from benchmarks.provenance import finished_row, provenance, write_json  # noqa: E402
+from jaxirl.errors import UserError  # noqa: E402
 
 METHODS = {  # name -> jaxirl.train arguments
     "rbf-relevance": ["--method", "rbf", "--geometry", "relevance"],  # + the baseline
@@ -59,16 +60,17 @@ def env_name(d: int, relevant: str) -> str:
 
 
 def run_one(out: str, env: str, method: str, seed: int, episodes: int) -> dict:
-    """One run's ``table_row.json`` (made unless it is there)."""
+    """One run's ``table_row.json`` (made unless this code made it already: a run of
+    other code is refused, ``benchmarks.provenance.finished_row``)."""
     run_dir = os.path.join(out, f"{env.replace('/', '-')}-{method}-s{seed}")
-    row = os.path.join(run_dir, "table_row.json")
-    if not os.path.exists(row):
+    row = finished_row(run_dir)
+    if row is None:
         cmd = [sys.executable, "-m", "jaxirl.train", "--env", env, *METHODS[method],
                "--demonstrator", "scripted", "--seed", str(seed),
                "--eval-episodes", str(episodes), "--quiet", "--out", run_dir]
         subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-    with open(row) as f:
-        return json.load(f)
+        row = finished_row(run_dir)
+    return row
 
 
 def epoch_cost(d: int, epochs: int) -> float:
@@ -232,4 +234,8 @@ def updated(path: str, record: dict) -> dict:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except UserError as e:  # a finished run of other code (finished_row)
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -41,6 +41,22 @@ def _device(jax) -> str:
     return f"{cpu}; {len(devices)} x {devices[0].device_kind}"
 
 
+def finished_row(run_dir: str) -> dict | None:
+    """The ``table_row.json`` of the finished run in ``run_dir``, or None where there
+    is none yet; ``UserError`` (one line) where it was made by other code than this
+    (``jaxirl.provenance.check_reusable``: a benchmark reuses only runs of the code
+    it reports)."""
+    from jaxirl.provenance import check_reusable
+
+    path = os.path.join(run_dir, "table_row.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        row = json.load(f)
+    check_reusable(run_dir, row)
+    return row
+
+
 def plain(x):
     """``x`` as JSON holds it: numpy scalars and arrays as Python numbers and lists,
     tuples as lists, NaN and infinities (which JSON has no word for) as ``None``."""

@@ -9,25 +9,26 @@ time, Markdown on
 stdout and in ``<out>/results.md``. Options this script does not know go to every
 ``jaxirl.train`` run. ``--json FILE`` also writes every seed's figures the table shows
 (``benchmarks/render.py`` renders the docs from that file): runs found under ``--out``
-are reused, and the file records this checkout's commit, so they should be runs of it.
+are reused where the code that made them is this code (the same source hash; another
+is refused with one ``error:`` line), and the file records the provenance of this
+checkout. Each run is a process of its own.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import subprocess
 import sys
 
-sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noqa: E402
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[0] = ROOT  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.provenance import provenance, write_json
-from jaxirl import train  # noqa: E402
+from benchmarks.provenance import finished_row, provenance, write_json
 from jaxirl.errors import UserError  # noqa: E402
-from jaxirl.provenance import check_reusable  # noqa: E402
 
 POLICIES = [
     ("expert", "expert"),
@@ -103,19 +104,21 @@ def main(argv=None) -> int:
     for env in args.envs.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
             out = os.path.join(args.out, f"{envs.get_spec(env).slug}-s{seed}")
-            row_path = os.path.join(out, "table_row.json")
-            if not os.path.exists(row_path):  # reuse finished runs
-                rc = train.main(["--env", env, "--seed", str(seed), "--out", out,
-                                 "--quiet", *extra])
-                if rc != 0:
-                    return rc
-            with open(row_path) as f:
-                row = json.load(f)
-            try:  # only a run of this code
-                check_reusable(out, row)
+            try:  # a finished run is reused if this code made it
+                row = finished_row(out)
             except UserError as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 2
+            if row is None:
+                # a process a run: one process's compiled programs for dozens of
+                # runs of several environments outgrow what XLA:CPU can map
+                rc = subprocess.run(
+                    [sys.executable, "-m", "jaxirl.train", "--env", env, "--seed",
+                     str(seed), "--out", out, "--quiet", *extra],
+                    cwd=ROOT, stdout=subprocess.DEVNULL, check=False).returncode
+                if rc != 0:
+                    return rc
+                row = finished_row(out)
             rows.setdefault(env, []).append(row)
             records.setdefault(env, []).append(seed_record(seed, rows[env][-1]))
     md = table(rows)

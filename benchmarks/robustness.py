@@ -29,7 +29,6 @@ commit, versions, device and date.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -38,10 +37,11 @@ sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noq
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.provenance import provenance, write_json
+from benchmarks.provenance import finished_row, provenance, write_json
 from benchmarks.results import seed_record
 from jaxirl import demos as demos_lib  # noqa: E402
 from jaxirl import experts, train  # noqa: E402
+from jaxirl.errors import UserError  # noqa: E402
 
 # name -> make_demos keyword arguments
 SOURCES = {
@@ -114,14 +114,18 @@ def main(argv=None) -> int:
             rows = []
             for seed in seeds:
                 out = os.path.join(args.out, f"{envs.get_spec(env).slug}-{source}-s{seed}")
-                row_path = os.path.join(out, "table_row.json")
-                if not os.path.exists(row_path):
+                try:  # a finished run is reused if this code made it
+                    row = finished_row(out)
+                except UserError as e:
+                    print(f"error: {e}", file=sys.stderr)
+                    return 2
+                if row is None:
                     rc = train.main(["--demos", path, "--env", env, "--seed", str(seed),
                                      "--out", out, "--quiet", *extra])
                     if rc != 0:
                         return rc
-                with open(row_path) as f:
-                    rows.append(json.load(f))
+                    row = finished_row(out)
+                rows.append(row)
             # The demonstrator's return as recorded (noisy sources: the noisy one's).
             results[env, source] = (demos.metadata["demo_mean_return"],
                                     clean.metadata["expert_mean_return"], rows)
