@@ -286,7 +286,8 @@ def results_page(src: Source, page_dir: str) -> str:
         "budget (below 1: right but slow to learn); the other policies' IQMs.\n\n"
         + headline(src) + "\n" + src.note(page_dir)
     )
-    if any(r.get("epic_scale") for rows in by_env.values() for r in rows):
+    if any(r.get("epic") is not None and r.get("epic_scale")
+           for rows in by_env.values() for r in rows):
         epic, rho = epic_table(by_env)
         text += (
             "\n## The learned reward against the true one (EPIC)\n\n"
