@@ -30,9 +30,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 
-sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # noqa: E402
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[0] = ROOT  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -40,7 +42,7 @@ import envs  # noqa: E402
 from benchmarks.provenance import finished_row, provenance, write_json
 from benchmarks.results import seed_record
 from jaxirl import demos as demos_lib  # noqa: E402
-from jaxirl import experts, train  # noqa: E402
+from jaxirl import experts  # noqa: E402
 from jaxirl.errors import UserError  # noqa: E402
 
 # name -> make_demos keyword arguments
@@ -120,8 +122,10 @@ def main(argv=None) -> int:
                     print(f"error: {e}", file=sys.stderr)
                     return 2
                 if row is None:
-                    rc = train.main(["--demos", path, "--env", env, "--seed", str(seed),
-                                     "--out", out, "--quiet", *extra])
+                    rc = subprocess.run(  # a process a run, as results.py's
+                        [sys.executable, "-m", "jaxirl.train", "--demos", path, "--env",
+                         env, "--seed", str(seed), "--out", out, "--quiet", *extra],
+                        cwd=ROOT, stdout=subprocess.DEVNULL, check=False).returncode
                     if rc != 0:
                         return rc
                     row = finished_row(out)
