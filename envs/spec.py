@@ -9,6 +9,7 @@ they need from the spec (gymnax's ``registration.py`` plays the same role there)
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -23,6 +24,15 @@ def is_discrete(env: Env) -> bool:
     have none and are continuous (actions in ``[-1, 1]^action_size``).
     """
     return bool(getattr(env, "discrete_actions", False))
+
+
+@functools.lru_cache(maxsize=64)
+def _actions_of(spec) -> tuple[bool, int]:
+    """``(discrete, action_size)`` of ``spec``'s environment, built once a spec (a
+    brax environment loads its model when made: tens of milliseconds, too slow for
+    a policy called every step)."""
+    env = spec.make()
+    return is_discrete(env), int(env.action_size)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,11 +175,11 @@ class EnvSpec:
         """``n`` uniform random actions (``sample_actions``, or from the env's sizes)."""
         if self.sample_actions is not None:
             return self.sample_actions(rng, n)
-        env = self.make()
-        if is_discrete(env):
-            return rng.integers(0, env.action_size, n).astype(np.int32)
+        discrete, size = _actions_of(self)
+        if discrete:
+            return rng.integers(0, size, n).astype(np.int32)
         lo, hi = self.action_bounds
-        return rng.uniform(lo, hi, (n, env.action_size)).astype(np.float32)
+        return rng.uniform(lo, hi, (n, size)).astype(np.float32)
 
     def still_actions(self, n: int) -> np.ndarray | None:
         """``n`` actions of the policy that does nothing (the ``still`` reference
@@ -177,15 +187,15 @@ class EnvSpec:
         far more than random play): the spec's ``noop_action`` for discrete actions,
         zeros for continuous ones whose bounds contain 0; None where there is no such
         action."""
-        env = self.make()
-        if is_discrete(env):
+        discrete, size = _actions_of(self)
+        if discrete:
             if self.noop_action is None:
                 return None
             return np.full((n,), self.noop_action, np.int32)
         lo, hi = (np.asarray(b, np.float32) for b in self.action_bounds)
         if np.any(lo > 0) or np.any(hi < 0):
             return None
-        return np.zeros((n, env.action_size), np.float32)
+        return np.zeros((n, size), np.float32)
 
     @property
     def slug(self) -> str:
