@@ -9,6 +9,7 @@ import math
 import os
 import platform
 import shlex
+import subprocess
 import sys
 import tempfile
 
@@ -55,6 +56,30 @@ def finished_row(run_dir: str) -> dict | None:
         row = json.load(f)
     check_reusable(run_dir, row)
     return row
+
+
+def train_once(run_dir: str, args: list[str]) -> tuple[int, dict | None]:
+    """``(0, row)``: the finished run in ``run_dir`` if this code made it, else
+    ``python -m jaxirl.train *args --out run_dir`` in a process of its own first (one
+    process's compiled programs for dozens of runs of several environments outgrow
+    what XLA:CPU can map); ``(status, None)`` where that fails, and ``(2, None)``,
+    its ``error:`` line printed, for a finished run of other code."""
+    from jaxirl.errors import UserError
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        row = finished_row(run_dir)
+        if row is None:
+            rc = subprocess.run(
+                [sys.executable, "-m", "jaxirl.train", *args, "--out", run_dir],
+                cwd=root, stdout=subprocess.DEVNULL, check=False).returncode
+            if rc != 0:
+                return rc, None
+            row = finished_row(run_dir)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2, None
+    return 0, row
 
 
 def plain(x):

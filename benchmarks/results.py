@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -27,8 +26,7 @@ sys.path[0] = ROOT  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.provenance import finished_row, provenance, write_json
-from jaxirl.errors import UserError  # noqa: E402
+from benchmarks.provenance import provenance, train_once, write_json
 
 POLICIES = [
     ("expert", "expert"),
@@ -104,21 +102,10 @@ def main(argv=None) -> int:
     for env in args.envs.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
             out = os.path.join(args.out, f"{envs.get_spec(env).slug}-s{seed}")
-            try:  # a finished run is reused if this code made it
-                row = finished_row(out)
-            except UserError as e:
-                print(f"error: {e}", file=sys.stderr)
-                return 2
-            if row is None:
-                # a process a run: one process's compiled programs for dozens of
-                # runs of several environments outgrow what XLA:CPU can map
-                rc = subprocess.run(
-                    [sys.executable, "-m", "jaxirl.train", "--env", env, "--seed",
-                     str(seed), "--out", out, "--quiet", *extra],
-                    cwd=ROOT, stdout=subprocess.DEVNULL, check=False).returncode
-                if rc != 0:
-                    return rc
-                row = finished_row(out)
+            rc, row = train_once(  # reused if this code made it
+                out, ["--env", env, "--seed", str(seed), "--quiet", *extra])
+            if rc != 0:
+                return rc
             rows.setdefault(env, []).append(row)
             records.setdefault(env, []).append(seed_record(seed, rows[env][-1]))
     md = table(rows)

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -39,11 +38,10 @@ sys.path[0] = ROOT  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.provenance import finished_row, provenance, write_json
+from benchmarks.provenance import provenance, train_once, write_json
 from benchmarks.results import seed_record
 from jaxirl import demos as demos_lib  # noqa: E402
 from jaxirl import experts  # noqa: E402
-from jaxirl.errors import UserError  # noqa: E402
 
 # name -> make_demos keyword arguments
 SOURCES = {
@@ -116,19 +114,11 @@ def main(argv=None) -> int:
             rows = []
             for seed in seeds:
                 out = os.path.join(args.out, f"{envs.get_spec(env).slug}-{source}-s{seed}")
-                try:  # a finished run is reused if this code made it
-                    row = finished_row(out)
-                except UserError as e:
-                    print(f"error: {e}", file=sys.stderr)
-                    return 2
-                if row is None:
-                    rc = subprocess.run(  # a process a run, as results.py's
-                        [sys.executable, "-m", "jaxirl.train", "--demos", path, "--env",
-                         env, "--seed", str(seed), "--out", out, "--quiet", *extra],
-                        cwd=ROOT, stdout=subprocess.DEVNULL, check=False).returncode
-                    if rc != 0:
-                        return rc
-                    row = finished_row(out)
+                rc, row = train_once(  # reused if this code made it
+                    out, ["--demos", path, "--env", env, "--seed", str(seed),
+                          "--quiet", *extra])
+                if rc != 0:
+                    return rc
                 rows.append(row)
             # The demonstrator's return as recorded (noisy sources: the noisy one's).
             results[env, source] = (demos.metadata["demo_mean_return"],
