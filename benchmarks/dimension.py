@@ -9,8 +9,9 @@ Two variants of the goal-reaching family (``envs/reach.py``): ``all``, every coo
 controlled and rewarded (``reach/d<d>``), and ``r``, ``r`` relevant coordinates among
 ``d - r`` distractors that are random at reset, fixed in an episode and ignored by the
 reward (``reach/d<d>-r<r>``). Each (d, variant, method, seed) is one
-``python -m jaxirl.train --demonstrator scripted`` run (the optimal controller's 20 x
-50-step demonstrations; finished runs under ``--out`` are reused), scored by its
+``python -m jaxirl.train --demonstrator scripted`` run (the optimal controller's
+demonstrations, as many as the task's settings say; finished runs under ``--out``
+are reused), scored by its
 normalised return, (score - random) / (expert - random), over ``--eval-episodes``
 episodes. Methods: ``rbf`` (the default geometry), ``rbf-relevance`` (``--geometry
 relevance``; its runs carry the polynomial baseline beside them), ``poly``, ``airl``
@@ -73,19 +74,20 @@ def run_one(out: str, env: str, method: str, seed: int, episodes: int) -> dict:
     return row
 
 
+COST_UPDATES = 20  # PPO updates of the epoch whose cost is timed
+
+
 def epoch_cost(d: int, epochs: int) -> float:
     """Seconds of one compiled IRL epoch of the default rbf step on ``reach/d<d>``."""
-    from envs.reach import EPOCH_UPDATES
     from jaxirl import pipeline
     from jaxirl.methods import get_method
     from jaxirl.run_config import RunConfig
 
     times: list[float] = []
     with tempfile.TemporaryDirectory() as out:
-        # at the budget of d <= 16 (envs.reach.budget_scale): the step's own cost
+        # at one budget for every d: the step's own cost
         cfg = RunConfig(env=f"reach/d{d}", demonstrator="scripted", baseline=False,
-                        out=out, epochs=epochs + 1,
-                        ppo_updates=EPOCH_UPDATES).resolved()
+                        out=out, epochs=epochs + 1, ppo_updates=COST_UPDATES).resolved()
         s = get_method("rbf").setup(cfg, pipeline.load_data(cfg))
         pipeline.run_epochs(s.machine.irl.step, pipeline.stack([s.state]), s.expert,
                             epochs + 1,

@@ -390,6 +390,64 @@ def controllers_page(src: Source, page_dir: str) -> str:
     )
 
 
+def heldout_page(src: Source, page_dir: str) -> str:
+    rec, out = src.rec, []
+    for t in rec["tasks"]:
+        d, v = t["task"], t["result"]
+        other = (f"{v['best_other']} {num(v['best_other_score'], 3)}"
+                 if v.get("best_other") else "—")
+        stop = v.get("stopping") or {}
+        out.append([f"`random/{d['seed']}`", d["dynamics"], str(d["controlled"]),
+                    str(d["obs_dim"]), "discrete" if d["discrete"] else "continuous",
+                    "terminates" if d["terminates"] else "fixed", str(d["horizon"]),
+                    num(d["action_cost"], 2), "yes" if d["rotated"] else "no",
+                    num(v["fresh"], 3), other, "yes" if v["learnt"] else "**no**",
+                    f"{stop.get('irl')}, {stop.get('learned_reward_policy')}"])
+    n = sum(t["result"]["learnt"] for t in rec["tasks"])
+    share = n / len(rec["tasks"]) if rec["tasks"] else 0.0
+    fresh = [t["result"]["fresh"] for t in rec["tasks"]]
+    return (
+        "## Held-out tasks\n\n"
+        f"The defaults on {len(rec['tasks'])} tasks drawn by `random/<seed>` "
+        "(`envs/random_tasks.py`), scripted demonstrators, seed 0: the fresh "
+        "policy's normalised score on the learned reward, the best of the controls "
+        "and the still policy, and whether the task was learnt (at "
+        f"{rec['threshold']} of the demonstrator or more and ahead of every control "
+        f"and the still policy). **{n} of {len(rec['tasks'])} learnt ({share:.0%})**; "
+        f"IQM of the fresh policy {iqm_cell(fresh, with_ci=True, with_worst=True)}. "
+        "Epochs: where the IRL run and the fresh policy stopped.\n\n"
+        + table(["task", "dynamics", "controlled", "observed", "actions", "episodes",
+                 "horizon", "action cost", "rotated", "fresh PPO, normalised",
+                 "best control or reference", "learnt", "epochs (IRL, fresh)"], out)
+        + "\n" + src.note(page_dir)
+    )
+
+
+def user_task_page(src: Source, page_dir: str) -> str:
+    rec, out = src.rec, []
+    for d in dict.fromkeys(r["dim"] for r in rec["rows"]):
+        rows = [r for r in rec["rows"] if r["dim"] == d]
+        fresh = [r["normalised"]["learned_reward_policy"] for r in rows]
+        best = [max(v for k, v in r["normalised"].items() if v is not None and (
+            k.endswith("_control") or k == "still_policy")) for r in rows]
+        out.append([str(d), _seeds(rows), iqm_cell(fresh, True, True),
+                    ", ".join(num(x, 3) for x in fresh), num(max(best), 3),
+                    f"{sum(r['ahead_of_controls'] for r in rows)} of {len(rows)}"])
+    return (
+        "## A user's own task\n\n"
+        "An n-dimensional double integrator (n/2 positions and velocities, "
+        f"{rec.get('horizon', '?')} steps, every coordinate relevant, a PD "
+        "demonstrator) defined through `envs.EnvSpec` and run by "
+        "`runs.run(RunConfig(env=SPEC, demonstrator=\"scripted\"))` with nothing "
+        "else set: the fresh policy's normalised score, IQM [95% CI] (worst seed), "
+        "each seed, the best control or the still policy over seeds, and on how "
+        "many seeds the fresh policy is ahead of all of them.\n\n"
+        + table(["state dim", "seeds", "fresh PPO, normalised", "each seed",
+                 "best control or still (max)", "ahead of all"], out)
+        + "\n" + src.note(page_dir)
+    )
+
+
 def dimension_page(src: Source, page_dir: str) -> str:
     out = []
     for r in src.rec["results"]:
@@ -607,6 +665,8 @@ Renderer = Callable[[Source, str], str]
 # benchmark -> (its page, its renderer); a page's sections come in this order
 RENDERERS: dict[str, tuple[str, Renderer]] = {
     "results": ("results", results_page),
+    "heldout": ("results", heldout_page),
+    "user_task": ("results", user_task_page),
     "robustness": ("results", robustness_page),
     "methods": ("results", methods_page),
     "controllers": ("results", controllers_page),

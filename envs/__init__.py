@@ -30,7 +30,7 @@ from brax.envs.wrappers.training import (  # noqa: E402
 from envs.cartpole import CartPole, CartPoleParams  # noqa: E402
 from envs.pendulum import Pendulum, PendulumParams  # noqa: E402
 from envs.registry import env_names, get_spec, register  # noqa: E402
-from envs.spec import Defaults, EnvSpec, IRLDefaults, is_discrete  # noqa: E402
+from envs.spec import EnvSpec, is_discrete  # noqa: E402
 from envs.wrappers import ClipActionWrapper, RandomAutoResetWrapper  # noqa: E402
 
 
@@ -120,8 +120,6 @@ __all__ = [
     "CartPoleParams",
     "ClipActionWrapper",
     "EnvSpec",
-    "Defaults",
-    "IRLDefaults",
     "Pendulum",
     "PendulumParams",
     "RandomAutoResetWrapper",

@@ -19,7 +19,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import discrete_action
-from envs.spec import Defaults, EnvSpec, IRLDefaults
+from envs.spec import EnvSpec
 
 
 @struct.dataclass
@@ -269,25 +269,14 @@ SPEC = EnvSpec(
     slice_labels=("theta1", "theta2"),
     phys_to_obs=_phys_to_obs,
     obs_to_phys=_obs_to_phys,
-    defaults=Defaults(
-        # 16 envs x 128 steps x 250 updates (5.1e5 steps, seconds on a CPU), 4
-        # epochs of 4 minibatches, lr 2.5e-3 annealed, entropy 0.01, gamma 0.99, raw
-        # observations: greedy return in gymnasium (100 episodes, seeds 100000+) -81.3
-        # (seed 0) and -80.4 (seed 1); with normalize_obs=True -83.4 (seed 0), no
-        # better.
-        ppo=dict(
-            num_envs=16, num_steps=128, num_updates=250, update_epochs=4,
-            num_minibatches=4, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01,
-            lr=2.5e-3, anneal_lr=True,
-        ),
-        # Demonstration episodes end early at the goal (about 80 steps for the expert).
-        # 8 epochs x 25 warm-started updates: `python -m jaxirl.train --env Acrobot-v1`
-        # took 115 s here (expert training included); IRL policy -83.9, fresh PPO on the
-        # learned reward -77.8, constant/random-reward controls -500.
-        irl=IRLDefaults(
-            demo_episodes=10, demo_steps=500, k_candidates=(2, 3, 4, 5),
-            bandit_trials=10, epochs=8, ppo_updates=25,
-        ),
+    # 16 envs x 128 steps x 250 updates (5.1e5 steps, seconds on a CPU), 4 epochs of
+    # 4 minibatches, lr 2.5e-3 annealed, entropy 0.01, gamma 0.99, raw observations:
+    # greedy return in gymnasium (100 episodes, seeds 100000+) -81.3 (seed 0) and
+    # -80.4 (seed 1); with normalize_obs=True -83.4 (seed 0), no better.
+    expert_ppo=dict(
+        num_envs=16, num_steps=128, num_updates=250, update_epochs=4,
+        num_minibatches=4, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01,
+        lr=2.5e-3, anneal_lr=True,
     ),
     scripted_policy=energy_pumping_policy,
 )

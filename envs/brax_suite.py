@@ -20,7 +20,7 @@ import warnings
 
 from envs import deps
 from envs._process import brax_envs
-from envs.spec import Defaults, EnvSpec, IRLDefaults
+from envs.spec import EnvSpec
 
 PREFIX = "brax/"
 BACKENDS = ("spring", "positional", "generalized")
@@ -32,27 +32,15 @@ _DEFAULT_BACKENDS = {"inverted_pendulum": "positional"}
 # PPO settings (continuous actions, running observation statistics) that make an expert
 # of brax's balancing tasks in under a minute on the CPU (gamma 0.995: with 0.99 the
 # inverted pendulum's expert drifts off in one episode in ten); names not listed get the
-# default. The rate decays over 300 updates also in the IRL loop's warm-started calls
-# (``anneal_horizon``), where a constant 1e-3 left even the constant-reward control
-# short of 1000 steps.
+# default.
 _PPO = {
     "default": dict(
         num_envs=16, num_steps=128, num_updates=300, update_epochs=4, num_minibatches=4,
         gamma=0.995, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.0, lr=1e-3,
-        anneal_lr=True, anneal_horizon=300, normalize_obs=True,
+        anneal_lr=True, normalize_obs=True,
         reward_scale=0.1,
     ),
 }
-# brax's episodes are 1000 steps; demonstrations and IRL rollouts use the first 200.
-# 10 epochs x 30 warm-started updates give the IRL policy and the fresh one the
-# expert's own PPO budget (300 updates): with 5 x 20, even the constant-reward control
-# stops short of surviving 1000 steps on brax/inverted_pendulum. GAIL and AIRL keep the
-# expert's discount: with imitation's 0.95 their policies on brax/inverted_pendulum
-# balance for about 100 steps and no longer.
-_IRL = IRLDefaults(
-    demo_episodes=10, demo_steps=200, k_candidates=(2, 3, 4, 5, 6, 8), bandit_trials=12,
-    epochs=10, ppo_updates=30, adversarial_gamma=_PPO["default"]["gamma"],
-)
 TIME_LIMIT = 1000
 
 
@@ -113,5 +101,5 @@ def brax_spec(name: str) -> EnvSpec:
         name=name,
         make=make,
         time_limit=TIME_LIMIT,
-        defaults=Defaults(ppo=_PPO.get(env_name, _PPO["default"]), irl=_IRL),
+        expert_ppo=_PPO.get(env_name, _PPO["default"]),
     )

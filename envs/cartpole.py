@@ -24,7 +24,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import discrete_action
-from envs.spec import Defaults, EnvSpec, IRLDefaults
+from envs.spec import EnvSpec
 
 
 @struct.dataclass
@@ -207,11 +207,7 @@ SPEC = EnvSpec(
     make=CartPole,
     transition_reward=constant_reward,
     state_reward=constant_reward,
-    # The report's settings (its section 5).
-    defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
-        demo_episodes=10, demo_steps=200, k_candidates=(2, 3), bandit_trials=5,
-        epochs=5, ppo_updates=60,
-    )),
+    expert_ppo=_PPO,
     **_COMMON,
 )
 SEALS_SPEC = EnvSpec(
@@ -221,9 +217,6 @@ SEALS_SPEC = EnvSpec(
     gym_wrapper=_fixed_horizon_original,
     transition_reward=lambda obs, action, next_obs: upright_reward(next_obs),
     state_reward=upright_reward,
-    defaults=Defaults(ppo=_PPO, irl=IRLDefaults(
-        demo_episodes=10, demo_steps=500, k_candidates=(2, 3), bandit_trials=5,
-        epochs=5, ppo_updates=60,
-    )),
+    expert_ppo=_PPO,
     **_COMMON,
 )

@@ -28,7 +28,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import continuous_action, discrete_action
-from envs.spec import Defaults, EnvSpec, IRLDefaults
+from envs.spec import EnvSpec
 
 
 @struct.dataclass
@@ -301,20 +301,14 @@ SPEC = EnvSpec(
     name="MountainCar-v0",
     make=MountainCar,
     transition_reward=step_cost,
-    defaults=Defaults(
-        # rl-zoo's settings: 16 envs x 16 steps x 3900 updates (1e6 steps), 4 epochs of
-        # 4 minibatches, gae_lambda 0.98, no entropy bonus, observation and reward
-        # normalisation: greedy -111.3 and -110.3 (seeds 0, 1; 100 gymnasium episodes,
-        # seeds 100000..), 20 s each on 2 CPU cores. (energy_policy: -108.2.)
-        ppo=dict(
-            num_envs=16, num_steps=16, num_updates=3900, update_epochs=4,
-            num_minibatches=4, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
-            lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
-        ),
-        irl=IRLDefaults(
-            demo_episodes=20, demo_steps=200, k_candidates=(2, 3, 4, 5),
-            bandit_trials=10, epochs=5, ppo_updates=200,
-        ),
+    # rl-zoo's settings: 16 envs x 16 steps x 3900 updates (1e6 steps), 4 epochs of 4
+    # minibatches, gae_lambda 0.98, no entropy bonus, observation and reward
+    # normalisation: greedy -111.3 and -110.3 (seeds 0, 1; 100 gymnasium episodes,
+    # seeds 100000..), 20 s each on 2 CPU cores. (energy_policy: -108.2.)
+    expert_ppo=dict(
+        num_envs=16, num_steps=16, num_updates=3900, update_epochs=4,
+        num_minibatches=4, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
+        lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
     ),
     **_DISCRETE,
 )
@@ -324,25 +318,15 @@ SEALS_SPEC = EnvSpec(
     make=lambda **kwargs: MountainCar(fixed_horizon=True, **kwargs),
     gym_wrapper=_fixed_horizon_original,
     transition_reward=seals_reward,
-    defaults=Defaults(
-        # Every episode lasts 200 steps, so the envs stay in phase and MountainCar-v0's
-        # 16-step rollouts see one stretch of time each (greedy -131.7): whole episodes
-        # instead, 16 envs x 200 steps x 312 updates (1e6 steps), 10 epochs of 16
-        # minibatches: greedy -107.0 (seed 0; 100 gymnasium episodes, seeds 100000..),
-        # 29 s on 2 CPU cores. (energy_policy: -108.2.)
-        ppo=dict(
-            num_envs=16, num_steps=200, num_updates=312, update_epochs=10,
-            num_minibatches=16, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
-            lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
-        ),
-        # 5 epochs x 62 warm-started updates give the fresh policy the expert's own
-        # budget (312 updates): with 5 x 20 it reached the goal in 116-126 steps
-        # (normalised 0.79-0.91 over seeds 0-2); with 62, seeds 0 and 1 went from 0.791
-        # and 0.833 to 0.923 and 1.011.
-        irl=IRLDefaults(
-            demo_episodes=20, demo_steps=200, k_candidates=(2, 3, 4, 5),
-            bandit_trials=10, epochs=5, ppo_updates=62,
-        ),
+    # Every episode lasts 200 steps, so the envs stay in phase and MountainCar-v0's
+    # 16-step rollouts see one stretch of time each (greedy -131.7): whole episodes
+    # instead, 16 envs x 200 steps x 312 updates (1e6 steps), 10 epochs of 16
+    # minibatches: greedy -107.0 (seed 0; 100 gymnasium episodes, seeds 100000..), 29 s
+    # on 2 CPU cores. (energy_policy: -108.2.)
+    expert_ppo=dict(
+        num_envs=16, num_steps=200, num_updates=312, update_epochs=10,
+        num_minibatches=16, gamma=0.99, gae_lambda=0.98, clip_eps=0.2, ent_coef=0.0,
+        lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
     ),
     **_DISCRETE,
 )
@@ -353,25 +337,18 @@ CONTINUOUS_SPEC = EnvSpec(
     gym_id="MountainCarContinuous-v0",
     transition_reward=continuous_reward,
     state_reward=continuous_goal_reward,
-    defaults=Defaults(
-        # 16 envs x 256 steps x 488 updates (2e6 steps), 10 epochs of 16 minibatches,
-        # gamma 0.9999 (the bonus is up to 999 steps away), gae_lambda 0.9, entropy
-        # 0.005, initial std e^0.5 (random play with std 1.65 reaches the goal in ~4% of
-        # episodes, with std 1 in ~1.5%; rl-zoo relies on gSDE instead), observation and
-        # reward normalisation: greedy 96.2 and 96.1 (seeds 0, 1; 100 gymnasium
-        # episodes, seeds 100000..), 41 s each on 2 CPU cores.
-        # (continuous_energy_policy: 92.1.)
-        ppo=dict(
-            num_envs=16, num_steps=256, num_updates=488, update_epochs=10,
-            num_minibatches=16, gamma=0.9999, gae_lambda=0.9, clip_eps=0.2,
-            ent_coef=0.005,
-            lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
-            init_log_std=0.5,
-        ),
-        irl=IRLDefaults(
-            demo_episodes=10, demo_steps=999, k_candidates=(2, 3, 4, 5),
-            bandit_trials=10, epochs=5, ppo_updates=20,
-        ),
+    # 16 envs x 256 steps x 488 updates (2e6 steps), 10 epochs of 16 minibatches,
+    # gamma 0.9999 (the bonus is up to 999 steps away), gae_lambda 0.9, entropy 0.005,
+    # initial std e^0.5 (random play with std 1.65 reaches the goal in ~4% of episodes,
+    # with std 1 in ~1.5%; rl-zoo relies on gSDE instead), observation and reward
+    # normalisation: greedy 96.2 and 96.1 (seeds 0, 1; 100 gymnasium episodes, seeds
+    # 100000..), 41 s each on 2 CPU cores. (continuous_energy_policy: 92.1.)
+    expert_ppo=dict(
+        num_envs=16, num_steps=256, num_updates=488, update_epochs=10,
+        num_minibatches=16, gamma=0.9999, gae_lambda=0.9, clip_eps=0.2,
+        ent_coef=0.005,
+        lr=3e-4, anneal_lr=True, normalize_obs=True, normalize_reward=True,
+        init_log_std=0.5,
     ),
     scripted_policy=continuous_energy_policy,
     **_COMMON,

@@ -15,7 +15,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import continuous_action
-from envs.spec import Defaults, EnvSpec, IRLDefaults
+from envs.spec import EnvSpec
 
 
 @struct.dataclass
@@ -169,22 +169,15 @@ SPEC = EnvSpec(
     slice_labels=("theta", "theta_dot"),
     phys_to_obs=_phys_to_obs,
     obs_to_phys=_obs_to_phys,
-    defaults=Defaults(
-        # 16 envs x 256 steps x 200 updates (8.2e5 steps), 10 epochs of 8 minibatches,
-        # gamma 0.97 (rl-zoo: 0.9; longer horizons plan better swing-ups), lr 1e-3
-        # annealed, entropy 0.01 (without it some seeds collapse their std in a -600
-        # basin), reward x 0.1, observation normalisation: about -150 (value iteration
-        # on a fine grid gives about -137 over random starts).
-        ppo=dict(
-            num_envs=16, num_steps=256, num_updates=200, update_epochs=10,
-            num_minibatches=8, gamma=0.97, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01,
-            lr=1e-3, anneal_lr=True, normalize_obs=True, reward_scale=0.1,
-        ),
-        # The report's settings (its section 5).
-        irl=IRLDefaults(
-            demo_episodes=200, demo_steps=200, k_candidates=(2, 3, 4, 5),
-            bandit_trials=20, epochs=15, ppo_updates=10,
-        ),
+    # 16 envs x 256 steps x 200 updates (8.2e5 steps), 10 epochs of 8 minibatches,
+    # gamma 0.97 (rl-zoo: 0.9; longer horizons plan better swing-ups), lr 1e-3
+    # annealed, entropy 0.01 (without it some seeds collapse their std in a -600
+    # basin), reward x 0.1, observation normalisation: about -150 (value iteration
+    # on a fine grid gives about -137 over random starts).
+    expert_ppo=dict(
+        num_envs=16, num_steps=256, num_updates=200, update_epochs=10,
+        num_minibatches=8, gamma=0.97, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01,
+        lr=1e-3, anneal_lr=True, normalize_obs=True, reward_scale=0.1,
     ),
     scripted_policy=energy_swing_up,
 )

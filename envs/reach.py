@@ -28,7 +28,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from envs.actions import continuous_action
-from envs.spec import Defaults, EnvSpec, IRLDefaults
+from envs.spec import EnvSpec
 
 PREFIX = "reach/"
 _NAME = re.compile(r"reach/d(\d+)(?:-r(\d+))?$")
@@ -120,16 +120,13 @@ def is_reach_name(env) -> bool:
     return isinstance(env, str) and env.startswith(PREFIX)
 
 
-EXPERT_UPDATES = 300  # the PPO expert's updates at r <= 16 (times budget_scale)
-EPOCH_UPDATES = 20  # PPO updates per IRL epoch at r <= 16 (likewise)
+EXPERT_UPDATES = 300  # the PPO demonstrator's updates at r <= 16 (times expert_scale)
 
 
-def budget_scale(r: int) -> int:
-    """PPO's updates (the expert's, and each IRL epoch's) as a multiple of those at
-    ``r <= 16`` controlled coordinates: one more multiple for every 16 more. The
-    variance of a Gaussian policy's gradient estimate grows with the action's
-    dimension; at ``r = 32`` the RBF reward's fresh policy reaches 0.95 of the expert
-    with twice the updates and 0.89 without (CHANGELOG.md)."""
+def expert_scale(r: int) -> int:
+    """The PPO demonstrator's updates as a multiple of those at ``r <= 16``
+    controlled coordinates: one more multiple for every 16 more (the variance of a
+    Gaussian policy's gradient estimate grows with the action's dimension)."""
     return -(-r // 16)
 
 
@@ -150,7 +147,6 @@ def reach_spec(env_name: str) -> EnvSpec:
         raise ValueError(f"{env_name}: needs 1 <= r <= d <= {MAX_DIM}")
     env = Reach(d, r)
     reward = env.distance_reward
-    scale = budget_scale(r)
     return EnvSpec(
         name=name(d, r),
         make=lambda **kw: Reach(d, r, **kw),
@@ -163,15 +159,11 @@ def reach_spec(env_name: str) -> EnvSpec:
         grid_points=3,
         slice_labels=("s[0]", "s[1]"),
         scripted_policy=env.expert,
-        defaults=Defaults(
-            # 16 envs x 50 steps (an episode an update), gamma 0.95 for the 50-step
-            # horizon, a narrow initial policy (a wide one's random walk hides the
-            # goal's pull), rewards normalised (IRL's learned reward has no scale).
-            ppo=dict(num_envs=16, num_steps=50, num_updates=EXPERT_UPDATES * scale,
-                     update_epochs=4, num_minibatches=4, gamma=0.95, lr=1e-3,
-                     ent_coef=0.0, init_log_std=-0.5, normalize_reward=True),
-            irl=IRLDefaults(demo_episodes=20, demo_steps=50, k_candidates=(2, 3, 4, 5),
-                            bandit_trials=10, epochs=8,
-                            ppo_updates=EPOCH_UPDATES * scale),
-        ),
+        # 16 envs x 50 steps (an episode an update), gamma 0.95 for the 50-step
+        # horizon, a narrow initial policy (a wide one's random walk hides the goal's
+        # pull), rewards normalised.
+        expert_ppo=dict(num_envs=16, num_steps=50,
+                        num_updates=EXPERT_UPDATES * expert_scale(r), update_epochs=4,
+                        num_minibatches=4, gamma=0.95, lr=1e-3, ent_coef=0.0,
+                        init_log_std=-0.5, normalize_reward=True),
     )

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from brax.envs.base import Env
 
-from envs import acrobot, brax_suite, cartpole, mountain_car, pendulum, reach
+from envs import acrobot, brax_suite, cartpole, mountain_car, pendulum, random_tasks, reach
 from envs._process import brax_envs
 from envs.spec import EnvSpec
 
@@ -67,10 +67,14 @@ def get_spec(env: str | EnvSpec | Env) -> EnvSpec:
         if reach.is_reach_name(env):
             spec = reach.reach_spec(env)  # one spec a member, however it is spelled
             return _SPECS.get(spec.name) or register(spec)
+        if random_tasks.is_random_name(env):
+            spec = random_tasks.random_spec(env)
+            return _SPECS.get(spec.name) or register(spec)
     try:
         return _SPECS[env]
     except (KeyError, TypeError):
         raise ValueError(
             f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}, "
-            "brax's as brax/<name>[@backend], and reach/d<d>[-r<r>]"
+            "brax's as brax/<name>[@backend], reach/d<d>[-r<r>], and the held-out "
+            "tasks random/<seed>"
         ) from None

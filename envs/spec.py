@@ -27,59 +27,12 @@ def is_discrete(env: Env) -> bool:
 
 
 @functools.lru_cache(maxsize=64)
-def _actions_of(spec) -> tuple[bool, int]:
-    """``(discrete, action_size)`` of ``spec``'s environment, built once a spec (a
-    brax environment loads its model when made: tens of milliseconds, too slow for
-    a policy called every step)."""
+def _facts_of(spec) -> tuple[bool, int, int]:
+    """``(discrete, action_size, observation_size)`` of ``spec``'s environment, built
+    once a spec (a brax environment loads its model when made: tens of milliseconds,
+    too slow for a policy called every step)."""
     env = spec.make()
-    return is_discrete(env), int(env.action_size)
-
-
-@dataclasses.dataclass(frozen=True)
-class IRLDefaults:
-    """The IRL run's settings for an environment (the report's, where it has them).
-
-    Attributes:
-      demo_episodes: episodes of the generated demonstrations.
-      demo_steps: steps per demonstration episode (also the IRL rollout length).
-      k_candidates: the bandit's arms (numbers of RBF centres).
-      bandit_trials: bandit pulls.
-      epochs: IRL epochs.
-      ppo_updates: warm-started PPO updates per IRL epoch.
-      adversarial_gamma: the PPO discount of GAIL and AIRL (``jaxirl.methods.
-        adversarial_ppo``); None: the environment's, capped at 0.95 (imitation's
-        tutorials). A task whose failure comes hundreds of steps after its cause (a
-        balancing task that drifts) needs its own, longer, discount.
-    """
-
-    demo_episodes: int
-    demo_steps: int
-    k_candidates: tuple[int, ...]
-    bandit_trials: int
-    epochs: int
-    ppo_updates: int
-    adversarial_gamma: float | None = None
-
-
-GENERIC_IRL = IRLDefaults(
-    demo_episodes=10, demo_steps=200, k_candidates=(2, 3, 4, 5), bandit_trials=10,
-    epochs=5, ppo_updates=20,
-)
-
-
-@dataclasses.dataclass(frozen=True)
-class Defaults:
-    """The experiment's settings for an environment, apart from the environment:
-    nothing here changes its physics or its true reward.
-
-    Attributes:
-      ppo: ``PPOConfig`` fields that make a PPO expert on this environment (default:
-        ``PPOConfig``'s own defaults).
-      irl: the run's budgets (``IRLDefaults``; default: ``GENERIC_IRL``).
-    """
-
-    ppo: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    irl: IRLDefaults = GENERIC_IRL
+    return is_discrete(env), int(env.action_size), int(env.observation_size)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -117,9 +70,10 @@ class EnvSpec:
       slice_labels: their names.
       phys_to_obs: ``phys [..., p] -> obs [..., d]`` (numpy).
       obs_to_phys: its inverse, ``obs [..., d] -> phys [..., p]`` (numpy).
-      defaults: the experiment's settings on it (``Defaults``: the PPO expert's, the
-        IRL run's budgets), kept apart from the environment; ``spec.ppo`` and
-        ``spec.irl`` read them.
+      expert_ppo: ``PPOConfig`` fields of the PPO demonstrator this project trains on
+        it (``python -m jaxirl.experts``; default: ``PPOConfig``'s own). How the
+        benchmark's demonstrations are made, read by nothing that learns from them:
+        a run's own settings are derived from the task (``jaxirl.task_settings``).
       scripted_policy: a hand-written demonstrator, ``obs [N, d] (numpy) -> actions
         [N, ...]``, that is not PPO (``jaxirl.experts --demonstrator scripted``), or
         None.
@@ -150,7 +104,7 @@ class EnvSpec:
     grid_ranges: tuple[tuple[float, float], ...] | None = None
     slice_axes: tuple[int, int] = (0, 1)
     slice_labels: tuple[str, str] = ("s[0]", "s[1]")
-    defaults: Defaults = Defaults()
+    expert_ppo: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     gym_id: str | None = None
     gym_wrapper: Callable[[Any], Any] | None = None
     grid_points: int = 9
@@ -162,20 +116,25 @@ class EnvSpec:
     noop_action: int | None = None
 
     @property
-    def ppo(self) -> Mapping[str, Any]:
-        """The PPO expert's settings (``defaults.ppo``)."""
-        return self.defaults.ppo
+    def discrete(self) -> bool:
+        """Whether its actions are integers below ``action_size``."""
+        return _facts_of(self)[0]
 
     @property
-    def irl(self) -> IRLDefaults:
-        """The IRL run's budgets (``defaults.irl``)."""
-        return self.defaults.irl
+    def action_size(self) -> int:
+        """Coordinates of an action (choices of a discrete one)."""
+        return _facts_of(self)[1]
+
+    @property
+    def observation_size(self) -> int:
+        """Coordinates of an observation."""
+        return _facts_of(self)[2]
 
     def random_actions(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """``n`` uniform random actions (``sample_actions``, or from the env's sizes)."""
         if self.sample_actions is not None:
             return self.sample_actions(rng, n)
-        discrete, size = _actions_of(self)
+        discrete, size = self.discrete, self.action_size
         if discrete:
             return rng.integers(0, size, n).astype(np.int32)
         lo, hi = self.action_bounds
@@ -187,7 +146,7 @@ class EnvSpec:
         far more than random play): the spec's ``noop_action`` for discrete actions,
         zeros for continuous ones whose bounds contain 0; None where there is no such
         action."""
-        discrete, size = _actions_of(self)
+        discrete, size = self.discrete, self.action_size
         if discrete:
             if self.noop_action is None:
                 return None

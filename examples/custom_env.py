@@ -12,9 +12,10 @@ required): ``name``, ``make`` (the constructor of a ``brax.envs.Env`` with
 ``time_limit``; optionally ``action_bounds`` (continuous actions are clipped to it,
 default ``[-1, 1]``), ``state_reward`` and
 ``grid_ranges`` (correlations and figures), ``transition_reward`` (EPIC),
-``scripted_policy`` (demonstrations without PPO), ``ppo`` (PPOConfig fields) and
-``irl`` (run defaults). A bare ``brax.envs.Env`` object works too
-(``RunConfig(env=my_env)``); it then gets the defaults.
+``scripted_policy`` (demonstrations without PPO), ``terminates`` (False for a
+fixed horizon) and ``expert_ppo`` (PPOConfig fields of a PPO demonstrator). Every
+setting of the run is derived from these facts (``jaxirl.task_settings``). A bare
+``brax.envs.Env`` object works too (``RunConfig(env=my_env)``).
 
     python examples/custom_env.py [--out runs/custom] [--epochs 4] [--eval-episodes 50]
 """
@@ -87,11 +88,7 @@ SPEC = envs.EnvSpec(
     grid_points=32,
     slice_labels=("x", "v"),
     scripted_policy=controller,
-    defaults=envs.Defaults(
-        ppo=dict(num_envs=16, num_steps=100, num_minibatches=4, lr=3e-3, gamma=0.95),
-        irl=envs.IRLDefaults(demo_episodes=10, demo_steps=100, k_candidates=(2, 3, 4),
-                             bandit_trials=6, epochs=4, ppo_updates=20),
-    ),
+    terminates=False,
 )
 
 

@@ -14,7 +14,8 @@ import dataclasses
 import envs
 from jaxirl.errors import UserError
 from jaxirl.geometry import GEOMETRIES
-from jaxirl.run_config import DEFAULT_ENV, RunConfig, unused_dir
+from jaxirl.ppo.config import PPOConfig
+from jaxirl.run_config import DEFAULT_ENV, RunConfig, ppo_fields, unused_dir
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,12 +32,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       help="who makes the cached demonstrations (without --demos): a PPO expert or "
       "the environment's scripted controller")
     a("--expert-episodes", type=int, help="episodes of the generated demonstrations "
-      "(default: the environment's)")
+      "(default: the task's, jaxirl.task_settings)")
     a("--expert-steps", type=int, help="steps per generated demonstration episode "
-      "(default: the environment's); also the IRL rollout length")
-    a("--k-candidates", help="bandit arms, comma-separated (default: the "
-      "environment's)")
-    a("--bandit-trials", type=int, help="bandit pulls (default: the environment's)")
+      "(default: the task's); also the IRL rollout length")
+    a("--k-candidates", help="bandit arms, comma-separated (default: the task's)")
+    a("--bandit-trials", type=int, help="bandit pulls (default: the task's)")
     a("--coverage", type=float, default=0.5,
       help="kernel widths are at least this fraction of the distance to the nearest "
       "other centre (0: the raw width methods; see jaxirl.widths)")
@@ -57,13 +57,23 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "
       "jaxirl.families.action_cost), for tasks that charge for the action")
-    a("--epochs", type=int, help="IRL epochs (default: the environment's, times the "
-      "method's epoch scale: twice for gail and airl)")
-    a("--fresh-epochs", type=int, help="epochs of --ppo-updates each that a fresh "
-      "policy, the one that scores a learned reward, and each control trains "
-      "(default: --epochs, the IRL run's own budget)")
-    a("--ppo-updates", type=int, help="PPO updates per IRL epoch (warm-started; "
-      "default: the environment's)")
+    a("--epochs", type=int, help="the most IRL epochs: a method with a criterion "
+      "(the feature gap of rbf and poly) stops sooner when it plateaus, the others "
+      "run them all (default: the task's, jaxirl.task_settings, times the method's "
+      "epoch scale: twice for gail and airl)")
+    a("--fresh-epochs", type=int, help="the most epochs of --ppo-updates each that a "
+      "fresh policy, the one that scores a learned reward, and each control trains; "
+      "each stops sooner when its return on its reward plateaus (default: the "
+      "task's)")
+    a("--min-epochs", type=int, help="the fewest epochs of the IRL run and of a fresh "
+      "policy (default: the task's)")
+    a("--patience", type=int, help="epochs without improvement before a run or a "
+      "fresh policy stops; 0: every epoch to the maximum (default: the task's)")
+    a("--ppo-updates", type=int, help="PPO updates per epoch (warm-started; "
+      "default: the task's)")
+    a("--ppo", action="append", default=[], metavar="FIELD=VALUE",
+      help="a PPOConfig field of the run's PPO over the task's (jaxirl.ppo.PPOConfig; "
+      "repeatable), e.g. --ppo gamma=0.99 --ppo num_envs=32")
     a("--rollout-envs", type=int, default=32, help="environments of each epoch's "
       "rollout (the policy's feature expectations)")
     a("--lr", type=float, default=1.0,
@@ -104,11 +114,48 @@ def ints(text: str | None, flag: str) -> tuple[int, ...] | None:
         raise UserError(f"{flag} must be comma-separated integers, got {text!r}") from None
 
 
+def ppo_settings(items: list[str]) -> tuple[tuple[str, object], ...]:
+    """``--ppo FIELD=VALUE`` items as ``RunConfig.ppo`` (each value parsed as its
+    ``PPOConfig`` field's type); ``UserError`` for an unknown field or a bad value."""
+    fields = {f.name: f for f in dataclasses.fields(PPOConfig)}
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if name == "num_updates":
+            raise UserError("--ppo num_updates: the updates of an epoch are "
+                            "--ppo-updates")
+        if not sep or name not in fields:
+            raise UserError(f"--ppo takes FIELD=VALUE with a PPOConfig field "
+                            f"({', '.join(fields)}), got {item!r}")
+        try:
+            value = _parse_field(fields[name].type, text)
+        except ValueError:
+            raise UserError(f"--ppo {name}: cannot read {text!r} as "
+                            f"{fields[name].type}") from None
+        out[name] = value
+    return ppo_fields(out)
+
+
+def _parse_field(kind: str, text: str):
+    """``text`` as a value of a ``PPOConfig`` field annotated ``kind``."""
+    if kind.endswith("| None"):
+        return None if text.lower() == "none" else _parse_field(kind[:-6].strip(), text)
+    if kind == "bool":
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(text)
+        return text.lower() in ("true", "1")
+    if kind.startswith("tuple["):
+        item = int if "int" in kind else float
+        return tuple(item(v) for v in text.split(","))
+    return {"int": int, "float": float, "str": str}[kind](text)
+
+
 def run_config(args: argparse.Namespace, **fields) -> RunConfig:
     """The resolved ``RunConfig`` of parsed arguments (``fields`` on top)."""
     names = {f.name for f in dataclasses.fields(RunConfig)}
     kw = {k: v for k, v in vars(args).items() if k in names}
     kw["k_candidates"] = ints(args.k_candidates, "--k-candidates")
+    kw["ppo"] = ppo_settings(args.ppo)
     kw.update(fields)
     try:
         cfg = RunConfig(**kw).resolved()

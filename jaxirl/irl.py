@@ -161,6 +161,13 @@ def update_reward(
     return new, opt_state, loss
 
 
+def _reward_return(family: RewardFamily, params, policy_obs, weights) -> jax.Array:
+    """``[]`` the mean return of a rollout's first episodes on ``params``' reward
+    (``policy_obs [T, B, D]``, ``weights [T, B]``)."""
+    r = family.reward(params, policy_obs.reshape(-1, policy_obs.shape[-1]))
+    return (r.reshape(weights.shape) * weights).sum() / jnp.maximum(weights.shape[1], 1)
+
+
 class IRL(NamedTuple):
     """The IRL step's pure functions, as ``make_irl`` builds them.
 
@@ -197,7 +204,8 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
       fractions are one more feature), ``live`` (the rollout's live fraction; 1
       without absorbing states), ``loss``,
       ``rollout_return`` (mean true return of the rollout's first episodes, capped at
-      ``rollout_steps``), ``ppo_return`` (mean true return of training episodes in the
+      ``rollout_steps``), ``reward_return`` (their mean return on the reward PPO
+      trained on: what a fresh policy's stopping rule reads), ``ppo_return`` (mean true return of training episodes in the
       last PPO update), ``lr`` (the weights' step this epoch), ``reward_params`` (after
       the update) and the family's ``report`` (RBF: ``widths [K_max]``).
     """
@@ -243,6 +251,7 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
             live=policy_live,
             loss=loss,
             rollout_return=first_episodes_return(traj, weights),
+            reward_return=_reward_return(family, params, policy_obs, weights),
             ppo_return=ppo_metrics["episode_return"][-1],
             lr=hp.lr * hp.lr_decay ** state.epoch.astype(jnp.float32),
             reward_params=new,

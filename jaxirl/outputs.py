@@ -114,6 +114,7 @@ def write_reward_figures(
     grid = obs_slice.shape[:2]
     flat = obs_slice.reshape(-1, obs_slice.shape[-1])
     on_flat = jax.jit(lambda p: reward(on_states(p), flat))
+    epochs = min(int(epochs), len(history))  # a run that stopped on a plateau
     picks = sorted({1, max(1, epochs // 2), epochs})
     on_slice = [
         np.asarray(on_flat(to_reward(row_reward_params(history[e - 1], template))))

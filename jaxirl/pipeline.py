@@ -42,6 +42,7 @@ from jaxirl.families.base import RewardFamily
 from jaxirl.irl import IRL, Expert, frozen, make_irl
 from jaxirl.provenance import EXPERT_CODE, code_hash
 from jaxirl.seeds import run_keys
+from jaxirl.stopping import Plateau, Stopper
 
 
 # ---------------------------------------------------------------------------- data
@@ -203,20 +204,39 @@ def _first_key(key):
     return jax.random.split(key)[0]
 
 
-def static_config(env, ppo_updates: int, rollout_envs: int, rollout_steps: int,
-                  **ppo_overrides) -> config.StaticConfig:
-    """The harness's ``StaticConfig``: the environment's warm-started PPO of
-    ``ppo_updates`` updates an epoch (``ppo_overrides`` on top), rollouts of
-    ``rollout_envs x rollout_steps``."""
-    pcfg = ppo.default_config(env, warm_start=True, num_updates=ppo_updates,
-                              **ppo_overrides)
+def static_config(env, ppo_fields: tuple, ppo_updates: int, rollout_envs: int,
+                  rollout_steps: int, **ppo_overrides) -> config.StaticConfig:
+    """The harness's ``StaticConfig``: warm-started PPO of ``ppo_fields`` (the
+    resolved ``RunConfig.ppo``) and ``ppo_updates`` updates an epoch
+    (``ppo_overrides`` on top), rollouts of ``rollout_envs x rollout_steps``."""
+    pcfg = ppo.PPOConfig(**{**dict(ppo_fields), "num_updates": ppo_updates,
+                            **ppo_overrides})
     return config.StaticConfig(env_name=env, ppo=pcfg, rollout_envs=rollout_envs,
                                rollout_steps=rollout_steps)
 
 
 def shapes(cfg) -> tuple:
-    """What shapes a compiled program: environment, PPO updates, rollout size."""
-    return cfg.env, int(cfg.ppo_updates), int(cfg.rollout_envs), int(cfg.expert_steps)
+    """What shapes a compiled program: environment, PPO settings and updates,
+    rollout size."""
+    return (cfg.env, tuple(cfg.ppo), int(cfg.ppo_updates), int(cfg.rollout_envs),
+            int(cfg.expert_steps))
+
+
+def with_demonstrations(cfg, data: RunData):
+    """``cfg`` whose PPO standardises the policy's input by the demonstrations'
+    mean and spread (``PPOConfig.obs_shift``, ``obs_scale``; ``jaxirl.task_settings``),
+    unless its ``ppo`` sets a standardisation or running statistics already. The
+    spread has a floor of a thousandth of the largest coordinate's, so a coordinate
+    the demonstrator holds still does not blow up."""
+    fields = dict(cfg.ppo)
+    if fields.get("normalize_obs") or fields.get("obs_scale") is not None:
+        return cfg
+    x = np.asarray(data.expert_obs, np.float64)
+    std = x.std(0)
+    scale = np.maximum(std, 1e-3 * max(float(std.max()), 1e-6))
+    fields.update(obs_shift=tuple(float(v) for v in x.mean(0)),
+                  obs_scale=tuple(float(v) for v in scale))
+    return dataclasses.replace(cfg, ppo=tuple(sorted(fields.items())))
 
 
 def make_machine(cfg, family: RewardFamily, ppo_overrides: tuple = ()
@@ -278,8 +298,14 @@ def _programs():
     def merge(chunks, n):
         return jax.tree.map(lambda *x: jnp.concatenate(x)[:n], *chunks)
 
+    def keep(done, old, new):  # rows of done configurations stay as they were
+        def where(o, n):
+            return jnp.where(done.reshape(done.shape + (1,) * (n.ndim - 1)), o, n)
+
+        return jax.tree.map(where, old, new)
+
     return (jax.jit(stack_), jax.jit(split, static_argnums=(1, 2)),
-            jax.jit(merge, static_argnums=1))
+            jax.jit(merge, static_argnums=1), jax.jit(keep))
 
 
 def stack(trees: Sequence[Any]) -> Any:
@@ -333,6 +359,7 @@ def run_epochs(
     epochs: int,
     chunk_size: int | None = None,
     callbacks: Sequence[EpochCallback] = (),
+    stopper: Stopper | None = None,
 ):
     """Trains stacked states ``epochs`` times, chunk by chunk, through one compiled step.
 
@@ -350,11 +377,15 @@ def run_epochs(
       callbacks: ``cb(epoch, metrics, get_states)`` after each epoch: ``epoch`` the
         number of epochs this call has run, ``metrics`` that epoch's host arrays
         ``[N, ...]``, ``get_states()`` the stacked states now (merged on demand).
+      stopper: a ``jaxirl.stopping.Stopper`` over the N configurations: each stops
+        when it says so (its state and metrics then held while others train), and
+        the loop when all have; None: ``epochs`` epochs.
 
     Returns:
-      ``(final states, metrics)``: metrics a pytree of ``[epochs, N, ...]`` arrays.
+      ``(final states, metrics)``: metrics a pytree of ``[epochs run, N, ...]``
+      arrays.
     """
-    _, split, merge = _programs()
+    _, split, merge, keep = _programs()
     n = int(jax.tree.leaves(states)[0].shape[0])
     n_dev = len(jax.devices())
     chunk = -(-min(chunk_size or n, n) // n_dev) * n_dev  # a multiple of the devices
@@ -373,12 +404,24 @@ def run_epochs(
 
     history = []
     for epoch in range(1, epochs + 1):
+        done = np.zeros(n, bool) if stopper is None else stopper.done
+        if done.all():
+            break
+        padded = np.concatenate([done, np.repeat(done[-1:], n_pad - n)])
         ms = []
         for j, c in enumerate(chunks):
-            chunks[j], m = fn(c, expert)
+            new, m = fn(c, expert)
+            held = padded[j * chunk:(j + 1) * chunk]
+            chunks[j] = keep(jnp.asarray(held), c, new) if held.any() else new
             ms.append(m)
-        history.append(jax.tree.map(lambda *x: np.concatenate(x)[:n],
-                                    *distributed.fetch(ms)))
+        m = jax.tree.map(lambda *x: np.concatenate(x)[:n], *distributed.fetch(ms))
+        if done.any() and history:  # a held configuration's metrics: its last epoch's
+            m = jax.tree.map(lambda new, last: np.where(
+                done.reshape(done.shape + (1,) * (new.ndim - 1)), last, new),
+                m, history[-1])
+        history.append(m)
+        if stopper is not None:
+            stopper.update(m)
         for cb in callbacks:
             cb(epoch, history[-1], current)
     metrics = jax.tree.map(lambda *x: np.stack(x), *history) if history else {}
@@ -395,9 +438,11 @@ def train_fresh(
     chunk_size: int | None = None,
     keys: Sequence[Any] | None = None,
     callbacks: Sequence[EpochCallback] = (),
+    stopper: Stopper | None = None,
 ):
-    """Fresh policies trained ``cfg.fresh_budget`` epochs (``--fresh-epochs``, else the
-    run's ``epochs``) on fixed rewards (stacked, on the host).
+    """Fresh policies trained on fixed rewards (stacked, on the host) until their
+    return on them plateaus, at most ``cfg.fresh_budget`` epochs (``stopper``;
+    default ``fresh_stopper``: pass one to read what stopped each).
 
     The IRL step itself with ``frozen`` hyperparameters, so it shares the IRL run's
     compilation. Configuration ``i`` starts from ``run_keys(seeds[i]).fresh`` unless
@@ -410,7 +455,30 @@ def train_fresh(
     keys = keys or [run_keys(s).fresh for s in seeds]
     rewards = jax.device_get(rewards)  # rows sliced on the host (no program a leaf)
     states = stack([machine.init(k, index(rewards, i), hp) for i, k in enumerate(keys)])
+    stopper = stopper or fresh_stopper(cfg, len(keys))
     final, _ = run_epochs(
-        machine.irl.step, states, expert_obs, cfg.fresh_budget, chunk_size, callbacks
+        machine.irl.step, states, expert_obs, cfg.fresh_budget, chunk_size, callbacks,
+        stopper,
     )
     return jax.block_until_ready(final)
+
+
+def plateau_stopper(cfg, n: int, metric: tuple[str, str] | None,
+                    max_epochs: int) -> Stopper:
+    """A ``Stopper`` of ``n`` configurations on ``metric`` (``(name, "min" | "max")``;
+    None: ``max_epochs`` alone) with ``cfg``'s patience and fewest epochs."""
+    rule = None if metric is None else Plateau(
+        metric[0], metric[1], int(cfg.patience), int(cfg.min_epochs))
+    return Stopper(rule, n, max_epochs)
+
+
+def irl_stopper(cfg, n: int, metric: tuple[str, str] | None) -> Stopper:
+    """The stopping rule of ``n`` IRL runs on the method's ``metric``
+    (``Method.stop_metric``), at most ``cfg.epochs`` epochs."""
+    return plateau_stopper(cfg, n, metric, int(cfg.epochs))
+
+
+def fresh_stopper(cfg, n: int) -> Stopper:
+    """The stopping rule of ``n`` fresh policies: their return on the reward they
+    train on, at most ``cfg.fresh_budget`` epochs (``jaxirl.stopping``)."""
+    return plateau_stopper(cfg, n, ("reward_return", "max"), cfg.fresh_budget)

@@ -30,6 +30,7 @@ EXPERT_CODE = (
     "envs", "jaxirl/ppo", "jaxirl/experts", "jaxirl/demos.py",
     "jaxirl/demos_validation.py", "jaxirl/checkpoint.py", "jaxirl/seeds.py",
     "jaxirl/evaluation.py", "jaxirl/types.py", "jaxirl/errors.py",
+    "jaxirl/task_settings.py",
 )
 
 # Vector instruction sets, widest first, as /proc/cpuinfo's flags name them.

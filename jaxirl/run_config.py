@@ -1,9 +1,10 @@
 """The configuration of a run: what the user sets, resolved against the environment.
 
 ``RunConfig`` is what ``python -m jaxirl.train`` parses into and what a run directory's
-``config.json`` holds; ``None`` fields take the environment spec's defaults
-(``envs.IRLDefaults``) and the method's (``jaxirl.methods``) in ``resolved()``, which
-returns a copy (the caller's config is never written to). Where a seed becomes keys
+``config.json`` holds; ``None`` fields take the task's settings
+(``jaxirl.task_settings``, derived from the environment's facts) and the method's
+(``jaxirl.methods``) in ``resolved()``, which returns a copy (the caller's config is
+never written to). Where a seed becomes keys
 is ``jaxirl.seeds``.
 """
 
@@ -14,6 +15,7 @@ import os
 from typing import Any
 
 import envs
+from jaxirl import task_settings
 from jaxirl.methods.base import get_method
 
 # A fixed-horizon task where the learned reward visibly beats the controls (a constant
@@ -42,9 +44,12 @@ class RunConfig:
     scale_floor: float = 1.0  # the expert geometry's floor (jaxirl.geometry)
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
-    epochs: int | None = None
-    fresh_epochs: int | None = None  # the fresh policies' and controls' (None: epochs)
+    epochs: int | None = None  # the most IRL epochs (fewer on a plateau)
+    fresh_epochs: int | None = None  # the most of a fresh policy's and a control's
+    min_epochs: int | None = None  # the fewest of either
+    patience: int | None = None  # epochs without improvement before a stop; 0: never
     ppo_updates: int | None = None
+    ppo: tuple[tuple[str, Any], ...] = ()  # PPOConfig fields over the task's
     rollout_envs: int = 32
     lr: float = 1.0
     lr_decay: float = 1.0
@@ -68,19 +73,27 @@ class RunConfig:
     def resolved(self) -> RunConfig:
         """A copy with every default filled in (from the environment's spec and the
         method's), ``env`` the ``EnvSpec`` itself."""
-        d, method = self.spec.irl, get_method(self.method)
+        d, method = task_settings.derive(self.spec), get_method(self.method)
         fill = {
             "expert_episodes": d.demo_episodes,
-            "expert_steps": min(d.demo_steps, self.spec.time_limit),
+            "expert_steps": d.demo_steps,
             "k_candidates": d.k_candidates,
             "bandit_trials": d.bandit_trials,
-            "epochs": d.epochs * method.epoch_scale,
+            "epochs": (d.epochs if method.stop_metric is not None
+                       else d.fixed_epochs) * method.epoch_scale,
+            "fresh_epochs": d.fresh_epochs,
+            "min_epochs": d.min_epochs,
+            "patience": d.patience,
             "ppo_updates": d.ppo_updates,
             "absorbing": self.spec.terminates,
         }
         cfg = dataclasses.replace(
-            self, **{k: v for k, v in fill.items() if getattr(self, k) is None}
+            self, **{k: v for k, v in fill.items() if getattr(self, k) is None},
         )
+        # the rate decays over the most updates a policy of the run can train
+        horizon = max(int(cfg.epochs), cfg.fresh_budget) * int(cfg.ppo_updates)
+        cfg = dataclasses.replace(cfg, ppo=ppo_fields(
+            {**d.ppo, "anneal_horizon": horizon, **dict(self.ppo)}))
         if cfg.out is None:
             name = f"{cfg.spec.slug}-{method.out_tag(cfg)}-s{cfg.seed}"
             cfg = dataclasses.replace(cfg, out=os.path.join("runs", name))
@@ -98,6 +111,7 @@ class RunConfig:
         d = dataclasses.asdict(dataclasses.replace(self, env=self.spec.name))
         if d["k_candidates"] is not None:
             d["k_candidates"] = list(d["k_candidates"])
+        d["ppo"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.ppo}
         return d
 
     @classmethod
@@ -105,7 +119,15 @@ class RunConfig:
         d = dict(d)
         if d.get("k_candidates") is not None:
             d["k_candidates"] = tuple(d["k_candidates"])
+        d["ppo"] = ppo_fields(d.get("ppo") or {})
         return cls(**d)
+
+
+def ppo_fields(fields: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+    """``PPOConfig`` fields as ``RunConfig.ppo`` holds them: sorted pairs, sequences
+    as tuples (hashable: they key the compiled programs)."""
+    return tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                        for k, v in fields.items()))
 
 
 def unused_dir(path: str) -> str:

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import numpy as np
 from tqdm.auto import tqdm
 
 from jaxirl import checkpoint, distributed, outputs, overlap, pipeline, scoring
@@ -41,6 +42,7 @@ from jaxirl.seeds import run_keys
 
 # ---------------------------------------------------------------------- one run
 PROVENANCE = "provenance.json"
+STOPPING = "stopping.json"  # what ended the IRL epochs and each fresh policy's
 
 
 def _claim(out: str, cfg: RunConfig) -> bool:
@@ -98,13 +100,19 @@ def _progress(total, initial, desc, enabled):
     return bar, update
 
 
-def _train_irl(cfg, machine, state, expert, progress, log):
-    """The IRL epochs of one run, resumed from its checkpoint if there is one."""
+def _train_irl(cfg, method, machine, state, expert, progress, log):
+    """The IRL epochs of one run, resumed from its checkpoint if there is one, until
+    the method's criterion plateaus (``Method.stop_metric``) or ``cfg.epochs``.
+    Returns ``(final state, metrics rows, the stopper)``."""
     ckpt = os.path.join(cfg.out, "checkpoint.msgpack")
     history: list[dict] = []
+    stopper = pipeline.irl_stopper(cfg, 1, method.stop_metric)
     if os.path.exists(ckpt):
         state = checkpoint.load(ckpt, state)
         history = outputs.read_metrics(cfg.out)[: int(state.epoch)]
+        for row in history:  # the rule sees the epochs run before
+            stopper.update({k: np.asarray([v]) for k, v in row.items()
+                            if isinstance(v, (int, float))})
         log(f"resuming {cfg.out} at epoch {int(state.epoch)}/{cfg.epochs}")
     start = int(state.epoch)
 
@@ -117,10 +125,10 @@ def _train_irl(cfg, machine, state, expert, progress, log):
     bar, update = _progress(cfg.epochs, start, "IRL", progress)
     final, _ = pipeline.run_epochs(
         machine.irl.step, stack([state]), expert, cfg.epochs - start,
-        callbacks=[record, update],
+        callbacks=[record, update], stopper=stopper,
     )
     bar.close()
-    return final, history
+    return final, history, stopper
 
 
 def _expert_returns(data) -> dict:
@@ -143,9 +151,11 @@ def _evaluate(cfg, lr, final, data, submit) -> dict[str, Any]:
             scoring.evaluate_policies(machine, st.ppo_state, cfg.eval_episodes, role)))
 
     curve: list[float] = []  # the fresh policy's true rollout return, every epoch
+    stopped = {"learned_reward_policy": pipeline.fresh_stopper(cfg, 1)}
     fresh = pipeline.train_fresh(
         machine, cfg, lr.rewards, [cfg.seed], data.expert,
-        callbacks=[lambda e, m, _: curve.append(float(m["rollout_return"][0]))])
+        callbacks=[lambda e, m, _: curve.append(float(m["rollout_return"][0]))],
+        stopper=stopped["learned_reward_policy"])
     ret = {"irl_policy": ev(final, "irl_policy"),
            "learned_reward_policy": ev(fresh, "fresh")}
     controls = {}
@@ -154,10 +164,13 @@ def _evaluate(cfg, lr, final, data, submit) -> dict[str, Any]:
         controls = lr.controls(index(lr.rewards, 0), keys.random_weights,
                                cfg.spec.terminates)
         for name, params in controls.items():
+            stopped[name] = pipeline.fresh_stopper(cfg, 1)
             st = pipeline.train_fresh(machine, cfg, stack([params]), [cfg.seed],
-                                      data.expert, keys=[keys.control])
+                                      data.expert, keys=[keys.control],
+                                      stopper=stopped[name])
             ret[name] = ev(st, "control")
-    return ret, controls, curve
+    stopped = {name: s.record()[0] for name, s in stopped.items()}
+    return ret, controls, curve, stopped
 
 
 def _normalised(returns: dict) -> dict[str, float | None]:
@@ -169,10 +182,11 @@ def _normalised(returns: dict) -> dict[str, float | None]:
 
 def _scores(cfg, method: Method, s: Setup, final, data, timings,
             side: overlap.Side | None) -> tuple:
-    """``(returns, learned reward or None, agreement, baseline)`` of a finished run."""
+    """``(returns, learned reward or None, agreement, baseline, stopping)`` of a
+    finished run (``stopping``: what ended each fresh policy's training)."""
     worker = overlap.host_worker()
     submit = worker.submit if worker is not None else overlap.now
-    learned, baseline = None, None
+    learned, baseline, stopping = None, None, {}
     agreement = dict.fromkeys(("corr_expert", "corr_grid", "epic"))
     try:  # the evaluations' episodes overlap the training that follows them
         t1 = time.perf_counter()
@@ -180,7 +194,7 @@ def _scores(cfg, method: Method, s: Setup, final, data, timings,
             lr = method.learned_reward(cfg, s, final)
             learned = index(lr.rewards, 0)
             checkpoint.save_reward(cfg.out, learned, method.meta(cfg))
-            returns, controls, curve = _evaluate(
+            returns, controls, curve, stopping = _evaluate(
                 cfg, lr, final._replace(reward_params=lr.rewards), data, submit)
             agreement = scoring.agreements(cfg, stack([learned]), data)[0]
             agreement["epic_scale"] = scoring.epic_scale(
@@ -196,7 +210,7 @@ def _scores(cfg, method: Method, s: Setup, final, data, timings,
                 scoring.still_policy_returns(cfg, cfg.eval_episodes)))
         if learned is not None:  # trained while the evaluations play their episodes
             t2 = time.perf_counter()
-            true_curve = scoring.true_reward_curve(lr.machine, cfg)
+            true_curve = scoring.true_reward_curve(lr.machine, cfg, len(curve))
             timings["learnability_s"] = time.perf_counter() - t2
         timings["eval_s"] = time.perf_counter() - t1
         if side is not None:
@@ -218,7 +232,7 @@ def _scores(cfg, method: Method, s: Setup, final, data, timings,
         if "epic_scale" in agreement:
             agreement["epic_scale"]["poly_baseline"] = {
                 k: baseline.get(k) for k in ("epic", "epic_ci")}
-    return returns, learned, agreement, baseline
+    return returns, learned, agreement, baseline, stopping
 
 
 def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
@@ -234,11 +248,13 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
     ``table_row.json``, the learned reward (``reward.msgpack``/``reward.json``) where
     the method leaves one, and its figures.
     """
+    cfg = cfg.resolved()  # (a resolved config stays as it is)
     method = get_method(cfg.method)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     method.check(cfg)  # what the config alone can tell, before any data
     data = pipeline.load_data(cfg, log)
+    cfg = pipeline.with_demonstrations(cfg, data)
     method.check(cfg, data)
     timings["demos_s"] = time.perf_counter() - t0
     cfg = _prepare_dir(cfg, resume, next_free)
@@ -248,10 +264,13 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
         s = method.setup(cfg, data)
         timings.update(s.timings)
         t1 = time.perf_counter()
-        final, history = _train_irl(cfg, s.machine, s.state, s.expert, progress, log)
+        final, history, irl_stop = _train_irl(cfg, method, s.machine, s.state,
+                                              s.expert, progress, log)
         timings["irl_s"] = time.perf_counter() - t1
-        returns, learned, agreement, baseline = _scores(cfg, method, s, final, data,
-                                                        timings, side)
+        returns, learned, agreement, baseline, stopping = _scores(
+            cfg, method, s, final, data, timings, side)
+        stopping = {"irl": irl_stop.record()[0], **stopping}
+        checkpoint.atomic_write_json(os.path.join(cfg.out, STOPPING), stopping)
     except KeyboardInterrupt as e:  # where to resume: the directory claimed
         e.run_dir = cfg.out
         raise
@@ -271,6 +290,7 @@ def run(cfg: RunConfig, *, resume: bool = False, progress: bool = True,
         "final_gap": None if last.get("gap") is None else float(last["gap"]),
         "returns": returns, "normalised": _normalised(returns), **agreement,
         "scored_policy": method.scored_policy, "action_cost": cfg.action_cost,
+        "stopping": stopping,
         "poly_baseline": baseline,
         "timings_s": {name: round(v, 2) for name, v in timings.items()},
         "provenance": outputs.read_json(cfg.out, PROVENANCE),
@@ -348,6 +368,8 @@ def sweep(cfg: SweepConfig, progress: bool = True, log=print) -> dict[str, Any]:
     rc = cfg.run
     chosen = _check(cfg)
     data = distributed.process_0_first(lambda: pipeline.load_data(rc, log))
+    rc = pipeline.with_demonstrations(rc, data)
+    cfg = dataclasses.replace(cfg, run=rc)
     for m in chosen:
         m.check(rc, data, cfg)
     distributed.assert_same(data.expert_obs, "demonstrations")

@@ -94,12 +94,13 @@ def _true_reward_program(static, epochs: int) -> Callable:
     return jax.jit(curve)
 
 
-def true_reward_curve(machine: Machine, cfg) -> np.ndarray:
-    """``[cfg.fresh_budget]``: PPO on the true reward with ``machine``'s settings and
-    a fresh policy's budget and initial policy, its true rollout return after every
-    epoch."""
+def true_reward_curve(machine: Machine, cfg, epochs: int | None = None) -> np.ndarray:
+    """``[epochs]``: PPO on the true reward with ``machine``'s settings and a fresh
+    policy's initial policy, its true rollout return after every epoch, for
+    ``epochs`` epochs (the fresh policy's; default ``cfg.fresh_budget``)."""
     key = run_keys(cfg.seed).fresh
-    return np.asarray(_true_reward_program(machine.static, cfg.fresh_budget)(key))
+    epochs = cfg.fresh_budget if epochs is None else int(epochs)
+    return np.asarray(_true_reward_program(machine.static, epochs)(key))
 
 
 def learnability(fresh_curve, true_curve, random: float, expert: float | None

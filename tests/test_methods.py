@@ -20,6 +20,7 @@ from jaxirl import (
     pipeline,
     ppo,
     runs,
+    task_settings,
     train,
     widths,
 )
@@ -374,7 +375,9 @@ def test_default_method_is_rbf_and_out_dirs_name_the_method():
     assert cfg.method == "rbf" and cfg.out.endswith("seals-CartPole-v0-learned-s0")
     gail = RunConfig(env="seals/CartPole-v0", method="gail").resolved()
     assert gail.out.endswith("seals-CartPole-v0-gail-s0")
-    assert gail.epochs == 2 * cfg.epochs
+    derived = task_settings.derive(cfg.spec)
+    assert cfg.epochs == derived.epochs  # a criterion's maximum
+    assert gail.epochs == 2 * derived.fixed_epochs  # no criterion: a fixed count
     assert RunConfig.from_dict(gail.to_dict()).resolved() == gail
 
 

@@ -91,14 +91,13 @@ def test_cached_demonstrations_are_keyed_by_what_made_them(tmp_path):
     from jaxirl import pipeline
     from jaxirl.run_config import RunConfig
 
-    other = dataclasses.replace(SPEC, defaults=dataclasses.replace(
-        SPEC.defaults, ppo={**SPEC.ppo, "num_updates": 7}))
+    other = dataclasses.replace(SPEC, expert_ppo={**SPEC.expert_ppo, "num_updates": 7})
     path = lambda spec, **kw: pipeline.demos_path(  # noqa: E731
         RunConfig(env=spec, cache_dir=str(tmp_path), **kw).resolved())
     assert path(SPEC) == path(SPEC)
     assert path(SPEC) != path(other)
     assert path(SPEC) != path(SPEC, demonstrator="scripted")
-    assert path(SPEC).startswith(str(tmp_path / "experts" / "Pendulum-v1-seed0-200x200-"))
+    assert path(SPEC).startswith(str(tmp_path / "experts" / "Pendulum-v1-seed0-25x200-"))
 
 
 def test_machine_init_is_one_program_with_the_eager_numbers():
@@ -127,21 +126,22 @@ def test_machine_init_is_one_program_with_the_eager_numbers():
 
 
 def test_fresh_policies_train_the_fresh_budget(demo_file, tmp_path):
-    # --fresh-epochs sets how long a fresh policy trains on a fixed reward (the run's
-    # epochs by default); the IRL run's own epochs are unchanged
+    # --fresh-epochs sets the most epochs a fresh policy trains on a fixed reward
+    # (the task's by default); with --patience 0 it trains them all
     import dataclasses
 
     from jaxirl import pipeline
     from jaxirl.methods.rbf import RBF_METHOD
     from jaxirl.run_config import RunConfig
 
-    cfg = RunConfig(env="CartPole-v1", demos=demo_file, k=2, epochs=2, ppo_updates=1,
-                    rollout_envs=2, out=str(tmp_path)).resolved()
+    cfg = RunConfig(env="CartPole-v1", demos=demo_file, k=2, epochs=2, fresh_epochs=2,
+                    patience=0, ppo_updates=1, rollout_envs=2,
+                    out=str(tmp_path)).resolved()
     assert cfg.fresh_budget == 2
     data = pipeline.load_data(cfg)
     s = RBF_METHOD.setup(cfg, data)
     reward = pipeline.stack([s.state.reward_params])
-    for fresh, epochs in ((None, 2), (3, 3)):
+    for fresh, epochs in ((2, 2), (3, 3)):
         c = dataclasses.replace(cfg, fresh_epochs=fresh)
         assert c.fresh_budget == epochs
         final = pipeline.train_fresh(s.machine, c, reward, [0], data.expert)

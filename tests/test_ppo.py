@@ -151,7 +151,8 @@ def test_config_validation_and_defaults():
     for name in envs.env_names():
         cfg = ppo.default_config(name)
         hash(cfg)  # static: usable as a jit static argument
-        assert not ppo.default_config(name, warm_start=True).anneal_lr
+        warm = ppo.default_config(name, warm_start=True)  # the task's IRL epoch
+        assert warm.anneal_horizon > warm.num_updates  # decays over many epochs
     cfg = ppo.default_config("CartPole-v1", hidden_sizes=[32, 32])
     assert cfg.hidden_sizes == (32, 32)
 

@@ -60,11 +60,10 @@ def test_the_expert_cache_key_covers_all_the_code_that_makes_an_expert(tmp_path)
     # A PPO expert trained and recorded, and a scripted one: every project file whose
     # code runs is in EXPERT_CODE, so the cache key changes with any of them.
     from envs.cartpole import SPEC
-    from envs.spec import Defaults
     from jaxirl.experts import make_demos
 
-    spec = dataclasses.replace(SPEC, name="provenance/CartPole", defaults=Defaults(
-        ppo={**SPEC.ppo, "num_updates": 2, "num_envs": 4, "num_steps": 8}))
+    spec = dataclasses.replace(SPEC, name="provenance/CartPole", expert_ppo={
+        **SPEC.expert_ppo, "num_updates": 2, "num_envs": 4, "num_steps": 8})
 
     def record():
         make_demos(spec, episodes=2, max_steps=20, out=str(tmp_path / "a.npz"))

@@ -25,9 +25,10 @@ def test_names(name, d, r) -> None:
 @pytest.mark.parametrize("name, scale", [("reach/d16", 1), ("reach/d64-r16", 1),
                                          ("reach/d17", 2), ("reach/d32", 2),
                                          ("reach/d64-r33", 3), ("reach/d64", 4)])
-def test_ppo_budgets_grow_with_the_controlled_coordinates(name, scale) -> None:
+def test_the_demonstrators_budget_grows_with_the_controlled_coordinates(name, scale
+                                                                        ) -> None:
     spec = envs.get_spec(name)
-    assert (spec.irl.ppo_updates, spec.ppo["num_updates"]) == (20 * scale, 300 * scale)
+    assert spec.expert_ppo["num_updates"] == 300 * scale
 
 
 @pytest.mark.parametrize("name", ["reach/d", "reach/d4-r5", "reach/d0", "reach/d4-r0",

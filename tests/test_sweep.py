@@ -58,8 +58,9 @@ def test_configuration_equals_single_run(small_sweep, demo_file, tmp_path):
 def test_chunked_sweep_equals_whole(small_sweep, chunk_size):
     # 3: equal chunks, the last padded; 1: the unbatched step, one configuration a call.
     cfg, res = small_sweep
-    rc = cfg.run
-    expert = pipeline.load_data(rc).expert_obs
+    data = pipeline.load_data(cfg.run)
+    rc = pipeline.with_demonstrations(cfg.run, data)  # as the sweep's own
+    expert = data.expert_obs
     machine = pipeline.make_machine(rc, RBF)
     std = pipeline.reward_standardiser(rc, expert)
     states = pipeline.stack([

@@ -11,7 +11,7 @@ from flax import traverse_util
 
 import jaxirl
 from envs.gymnasium_adapter import run_episodes
-from jaxirl import checkpoint, demos, train
+from jaxirl import checkpoint, demos, task_settings, train
 
 RUN_FILES = [
     "config.json", "provenance.json", "bandit.json", "metrics.jsonl", "checkpoint.msgpack", "reward.msgpack",
@@ -234,7 +234,10 @@ def test_default_command_end_to_end(tmp_path):
     # policy (no action does nothing)
     assert "flipped_bias_control" not in norm and "still_policy" not in norm
     assert max(norm["bias_control"], norm["random_control"]) < 0.5, norm
-    assert row["k"] in (2, 3) and row["k_source"] == "bandit"
+    assert row["k"] in task_settings.ARMS and row["k_source"] == "bandit"
+    stop = row["stopping"]  # the run stopped when it had learnt, and says why
+    assert stop["irl"]["reason"] in ("plateau", "maximum")
+    assert task_settings.MIN_EPOCHS <= stop["learned_reward_policy"]["epochs"] <= 20
     assert "fresh PPO on learned reward" in proc.stdout
     assert "ahead of every control and reference" in proc.stdout
 

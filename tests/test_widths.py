@@ -306,13 +306,12 @@ def test_scale_floor_raises_only_the_narrow_coordinates() -> None:
 def test_scale_floor_default_is_one_everywhere() -> None:
     # No environment's spec sets the reward's geometry: the floor is 1 wherever the run
     # is, an explicit value wins, and 0 gives the expert's own units.
-    import dataclasses
 
     import envs
     from jaxirl import pipeline
     from jaxirl.run_config import RunConfig
 
-    assert "scale_floor" not in {f.name for f in dataclasses.fields(envs.IRLDefaults)}
+    assert not hasattr(envs.get_spec("Pendulum-v1"), "scale_floor")
     for env in ("CartPole-v1", "seals/CartPole-v0", "Pendulum-v1", "reach/d8-r2"):
         assert RunConfig(env=env).resolved().scale_floor == 1.0
     off = RunConfig(env="Pendulum-v1", scale_floor=0.0).resolved()

@@ -33,5 +33,5 @@ print("mean reward of 200 random steps x 64 envs:", float(rewards.mean()))
 
 # Everything else the toolkit knows of an environment is its spec.
 spec = envs.get_spec("seals/CartPole-v0")
-print(spec.gym_id, spec.time_limit, spec.terminates, spec.irl.k_candidates)
+print(spec.gym_id, spec.time_limit, spec.terminates, spec.observation_size)
 print(envs.get_spec("reach/d8-r2").name, envs.get_spec("reach/d8-r2").time_limit)

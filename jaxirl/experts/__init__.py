@@ -8,8 +8,7 @@ gymnasium original (100 episodes, greedy policy, gymnasium seeds ``100000 + 1000
 seed + i``), and the demonstrations are recorded in the gymnasium original with the
 greedy policy (seeds ``seed + i``) and written by ``jaxirl.demos.save_demos``, or as
 a Minari dataset by ``jaxirl.experts.minari_writer.save_minari`` (``make_demos``). The number
-and length of the episodes default to the environment spec's (``envs.IRLDefaults``:
-the report's settings where it has them).
+and length of the episodes default to the task's (``jaxirl.task_settings``).
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ import numpy as np
 import envs
 from envs import episodes as episodes_lib
 from jaxirl import demos as demos_lib
-from jaxirl import ppo
+from jaxirl import ppo, task_settings
 from jaxirl.errors import UserError
 from jaxirl.evaluation import as_numpy_policy
 from jaxirl.experts import minari_writer
@@ -97,8 +96,9 @@ def demo_size(env_name: str, episodes: int | None, max_steps: int | None):
         outside ``[1, time limit]``.
     """
     spec = envs.get_spec(env_name)
-    episodes = spec.irl.demo_episodes if episodes is None else int(episodes)
-    max_steps = spec.irl.demo_steps if max_steps is None else int(max_steps)
+    derived = task_settings.derive(spec)
+    episodes = derived.demo_episodes if episodes is None else int(episodes)
+    max_steps = derived.demo_steps if max_steps is None else int(max_steps)
     if episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {episodes}")
     if not 1 <= max_steps <= spec.time_limit:
@@ -261,7 +261,7 @@ def make_demos(
 
     Args:
       env_name: a registered environment (``envs.env_names()``).
-      episodes: demonstration episodes (default: the spec's ``irl.demo_episodes``).
+      episodes: demonstration episodes (default: the task's, ``jaxirl.task_settings``).
       max_steps: steps per episode, at most the time limit (default: the spec's
         ``irl.demo_steps``); shorter episodes end in a truncation.
       seed: training seed and base gymnasium seed of the demonstrations.

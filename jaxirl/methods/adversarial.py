@@ -1,12 +1,10 @@
 """``gail`` and ``airl``: adversarial imitation (``jaxirl.adversarial``) as methods.
 
-Their PPO is the harness's with return normalisation, a discount of at most 0.95 (or
-the environment spec's ``adversarial_gamma``: 0.995 on brax's) and the learning rate
-annealed to a tenth over the run (``adversarial_ppo``; also for the fresh policy on
-AIRL's ``g``); without normalisation GAIL on seals/CartPole-v0 stalled on most seeds,
-with the harness's discount and constant rate on some. Their default epochs are twice
-the environment's (``epoch_scale``; 10 of 60 updates on seals/CartPole-v0, about 6e5
-environment steps). AIRL's recovered reward ``g`` trains a fresh policy and has
+Their PPO is the harness's (``jaxirl.task_settings``: return normalisation, the
+task's discount) with the learning rate annealed to a tenth over their own run
+(``adversarial_ppo``; also for the fresh policy on AIRL's ``g``). They have no
+stopping criterion of their own (``Method.stop_metric``): their epochs are twice the
+task's fixed count (``epoch_scale``). AIRL's recovered reward ``g`` trains a fresh policy and has
 controls (``g``'s head weights zeroed with its learned bias kept, that bias negated
 where episodes terminate, and a freshly initialised ``g``); GAIL's
 discriminator is a function of the learner's current state-action distribution, not a
@@ -19,7 +17,7 @@ import functools
 
 import jax
 
-from jaxirl import adversarial, distributed, outputs, ppo
+from jaxirl import adversarial, distributed, outputs
 from jaxirl.adversarial import AIRL, GAIL, Discriminator
 from jaxirl.families import MLP_REWARD
 from jaxirl.families import mlp as mlp_family
@@ -31,16 +29,10 @@ from jaxirl.pipeline import Machine, irl_init, jitted_init, shapes, static_confi
 
 def adversarial_ppo(cfg) -> dict:
     """The adversarial methods' overrides of the harness's PPO: return normalisation
-    (a discriminator's reward has no fixed scale), the discount of the environment's
-    spec (``IRLDefaults.adversarial_gamma``; by default the environment's, at most 0.95,
-    as imitation's GAIL and AIRL tutorials use), and the learning rate annealed
+    (a discriminator's reward has no fixed scale) and the learning rate annealed
     linearly to a tenth over the whole run (``epochs * ppo_updates`` updates), so the
     policy settles once the discriminator does."""
-    gamma = cfg.spec.irl.adversarial_gamma
-    if gamma is None:
-        gamma = min(ppo.default_config(cfg.env).gamma, 0.95)
-    return dict(normalize_reward=True, gamma=gamma,
-                anneal_lr=True, anneal_floor=0.1,
+    return dict(normalize_reward=True, anneal_lr=True, anneal_floor=0.1,
                 anneal_horizon=int(cfg.epochs) * int(cfg.ppo_updates))
 
 

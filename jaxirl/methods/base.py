@@ -109,7 +109,11 @@ class Method:
       check: ``(cfg, data, sweep=None) -> None`` raises ``UserError`` for settings
         the method cannot run (before anything is written).
       features: the reward's family in the row (``rbf``, ``poly``, ``mlp``, None).
-      epoch_scale: default IRL epochs as a multiple of the environment's.
+      epoch_scale: default IRL epochs as a multiple of the task's
+        (``jaxirl.task_settings``).
+      stop_metric: ``(metric, "min" | "max")``, the epoch metric whose plateau ends
+        its IRL epochs (``jaxirl.stopping``); None: a fixed count of epochs (the
+        task's ``fixed_epochs`` times ``epoch_scale``).
       feature_matching: a feature-matching method (a row of the sweep's
         "features" table).
       baseline: a run of it runs the polynomial baseline beside it (``cfg.baseline``).
@@ -130,6 +134,7 @@ class Method:
     check: Callable[..., None] = check_counts
     features: str | None = None
     epoch_scale: int = 1
+    stop_metric: tuple[str, str] | None = None
     feature_matching: bool = False
     baseline: bool = False
     sweep: Callable[..., SweepPart] | None = None

@@ -23,6 +23,9 @@ from jaxirl.seeds import run_keys
 from jaxirl.widths import init_poly
 
 
+GAP = ("gap", "min")  # feature matching stops when the feature gap does
+
+
 def setup(cfg, data, seeds=None) -> Setup:
     """The polynomial family's initial state (weights 0), or states stacked over
     ``seeds``, and its compiled IRL step."""
@@ -70,8 +73,9 @@ def run_baseline(cfg, data, seeds: Sequence[int],
     machine = pipeline.make_machine(cfg, family)
     hp = pipeline.run_hparams(cfg, False)
     states = stack([machine.init(run_keys(s).irl, poly, hp) for s in seeds])
-    final, metrics = pipeline.run_epochs(machine.irl.step, states, data.expert,
-                                         cfg.epochs, callbacks=callbacks)
+    final, metrics = pipeline.run_epochs(
+        machine.irl.step, states, data.expert, cfg.epochs, callbacks=callbacks,
+        stopper=pipeline.irl_stopper(cfg, len(seeds), GAP))
     rewards = distributed.fetch(final.reward_params)
     fresh = pipeline.train_fresh(machine, cfg, rewards, seeds, data.expert,
                                  callbacks=callbacks)
@@ -113,5 +117,5 @@ POLY_METHOD = Method(
     name="poly", label="polynomial feature matching", short="polynomial",
     scored_policy="learned_reward_policy", setup=setup, learned_reward=learned_reward,
     figures=figures, check=check, features="poly", feature_matching=True, sweep=sweep,
-    row_name="polynomial",
+    row_name="polynomial", stop_metric=GAP,
 )

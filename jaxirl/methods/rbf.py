@@ -22,6 +22,7 @@ from jaxirl.errors import UserError
 from jaxirl.families import RBF
 from jaxirl.geometry import GEOMETRIES
 from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
+from jaxirl.methods.poly import GAP
 from jaxirl.methods.shared import method_row, sweep_config
 from jaxirl.pipeline import stack
 from jaxirl.seeds import run_keys
@@ -160,6 +161,7 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     final, metrics = pipeline.run_epochs(
         machine.irl.step, _init_states(scfg, machine, data, units), data.expert,
         rc.epochs, scfg.chunk_size, [tick],
+        pipeline.irl_stopper(rc, len(confs), RBF_METHOD.stop_metric),
     )
     t_irl = time.perf_counter() - t0
     rewards = distributed.fetch(final.reward_params)
@@ -183,7 +185,7 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
 RBF_METHOD = Method(
     name="rbf", label="RBF", short="RBF", scored_policy="learned_reward_policy",
     setup=setup, learned_reward=learned_reward, figures=figures, check=check,
-    features="rbf", feature_matching=True, baseline=True, sweep=sweep,
+    features="rbf", feature_matching=True, baseline=True, sweep=sweep, stop_metric=GAP,
     reward_meta=lambda cfg: {"env": cfg.spec.name, "width_method": cfg.width_method},
     tag=lambda cfg: cfg.width_method,
 )

@@ -57,8 +57,9 @@ def sweep_seeds(method: Method, scfg, data, progress: bool, t0: float) -> SweepP
     bar = tqdm(total=mc.epochs + fresh, desc=f"{method.name} x{len(seeds)}",
                disable=not progress)
     tick = lambda *_: bar.update(1)  # noqa: E731
-    final, metrics = pipeline.run_epochs(s.machine.irl.step, s.state, s.expert,
-                                         mc.epochs, scfg.chunk_size, [tick])
+    final, metrics = pipeline.run_epochs(
+        s.machine.irl.step, s.state, s.expert, mc.epochs, scfg.chunk_size, [tick],
+        pipeline.irl_stopper(mc, len(seeds), method.stop_metric))
     returns, rewards = scored_returns(method, mc, s, final, data, seeds,
                                       scfg.chunk_size, [tick])
     bar.close()

@@ -27,8 +27,8 @@ schedule is a function of the optimiser's own step count, so a second call conti
 the schedule where the first stopped: with ``anneal_lr=True`` the rate falls linearly
 from ``lr`` to ``lr * anneal_floor`` over ``anneal_horizon`` updates (default
 ``num_updates``, i.e. one ``train`` call) and then stays at the floor. For repeated
-warm-started calls (the IRL loop) use ``anneal_lr=False`` (``default_config(...,
-warm_start=True)``) or an ``anneal_horizon`` that covers all calls.
+warm-started calls (the IRL loop) use ``anneal_lr=False`` or an ``anneal_horizon``
+that covers all calls (``jaxirl.task_settings``: the most epochs' updates).
 
 Modules (brax's ``training/agents/ppo`` layout): ``config`` (``PPOConfig``, defaults,
 optimiser), ``stats`` (running normalisation statistics), ``networks`` (actor-critic,

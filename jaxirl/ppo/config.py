@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import optax
 
 import envs
+from jaxirl import task_settings
 from envs.spec import EnvSpec
 
 
@@ -40,6 +41,11 @@ class PPOConfig:
       normalize_obs: normalise network inputs with running mean/variance statistics
         kept in ``PPOState.obs_norm`` (updated after each rollout).
       obs_clip: clip normalised observations to ``[-obs_clip, obs_clip]``.
+      obs_shift: with ``obs_scale``, a fixed standardisation of the network's input,
+        ``(obs - obs_shift) / obs_scale`` (clipped to ``obs_clip``), instead of
+        running statistics (``normalize_obs``): one float a coordinate (the harness's runs take the
+        demonstrations' mean and spread, ``jaxirl.task_settings``).
+      obs_scale: its scale, one positive float a coordinate.
       reward_scale: multiply the optimised reward by this before GAE.
       normalize_reward: divide the (scaled) reward by the running standard deviation
         of the discounted return (SB3 ``VecNormalize``), clipped to
@@ -70,6 +76,8 @@ class PPOConfig:
     init_log_std: float = 0.0
     normalize_obs: bool = False
     obs_clip: float = 10.0
+    obs_shift: tuple[float, ...] | None = None
+    obs_scale: tuple[float, ...] | None = None
     reward_scale: float = 1.0
     normalize_reward: bool = False
     reward_clip: float = 10.0
@@ -97,6 +105,20 @@ class PPOConfig:
         object.__setattr__(
             self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes)
         )
+        if (self.obs_shift is None) != (self.obs_scale is None):
+            raise ValueError("PPOConfig.obs_shift and obs_scale go together")
+        if self.obs_scale is not None and self.normalize_obs:
+            raise ValueError("PPOConfig: a fixed standardisation (obs_scale) or "
+                             "running statistics (normalize_obs), not both")
+        for name in ("obs_shift", "obs_scale"):
+            if getattr(self, name) is not None:
+                object.__setattr__(
+                    self, name, tuple(float(v) for v in getattr(self, name)))
+        if self.obs_scale is not None and (
+                len(self.obs_scale) != len(self.obs_shift)
+                or min(self.obs_scale) <= 0):
+            raise ValueError("PPOConfig.obs_scale needs one positive float for each "
+                             "of obs_shift's")
 
     @property
     def batch_size(self) -> int:
@@ -109,22 +131,21 @@ class PPOConfig:
         return self.batch_size * self.num_updates
 
 
-def default_config(
-    env: str | EnvSpec, *, warm_start: bool = False, **overrides
-) -> PPOConfig:
-    """PPO defaults for ``env`` (one ``train`` call trains an expert).
+def default_config(env: str | EnvSpec, *, warm_start: bool = False, **overrides
+                   ) -> PPOConfig:
+    """PPO settings on ``env``: the PPO demonstrator's, or an IRL epoch's.
 
-    ``PPOConfig()`` with the environment's own overrides (``EnvSpec.ppo``; the spec's
-    module says how they were tuned and what they reach). For an injected reward of
-    unknown scale (IRL) consider ``normalize_reward=True`` (and ``reward_scale=1``)
-    instead of a fixed ``reward_scale``.
+    ``PPOConfig()`` with the environment's demonstrator recipe (``EnvSpec.expert_ppo``;
+    the spec's module says how it was tuned and what it reaches): one ``train`` call
+    trains an expert. With ``warm_start``, the settings of one epoch of repeated
+    warm-started calls on a learned reward (the IRL loop's, a fresh policy's),
+    derived from the task (``jaxirl.task_settings``: its PPO fields and updates per
+    epoch; the rate decays over the most epochs' updates); a run adds the
+    demonstrations' standardisation of the input (``jaxirl.pipeline``).
 
     Args:
       env: a registered name (``envs.env_names()``) or an ``EnvSpec``.
-      warm_start: settings for repeated warm-started ``train`` calls (the IRL loop):
-        no learning-rate annealing, unless the environment sets an
-        ``anneal_horizon`` (then the rate decays over that many updates in all, as
-        the optimiser's step count carries over from one call to the next).
+      warm_start: an IRL epoch's settings instead of the demonstrator's.
       **overrides: ``PPOConfig`` fields to replace.
 
     Returns:
@@ -134,10 +155,12 @@ def default_config(
       ValueError: ``env`` is not a registered name.
     """
     spec = envs.get_spec(env)
-    cfg = dataclasses.replace(PPOConfig(), **spec.ppo)
-    if warm_start and cfg.anneal_horizon is None:
-        cfg = dataclasses.replace(cfg, anneal_lr=False)
-    return dataclasses.replace(cfg, **overrides)
+    if warm_start:
+        derived = task_settings.derive(spec)
+        fields = {**derived.ppo, "num_updates": derived.ppo_updates}
+    else:
+        fields = dict(spec.expert_ppo)
+    return dataclasses.replace(PPOConfig(), **{**fields, **overrides})
 
 
 def _lr_schedule(config: PPOConfig) -> optax.Schedule | float:

@@ -50,8 +50,14 @@ def update_stats(stats: RunningStats, x: jax.Array) -> RunningStats:
 
 
 def normalize_obs(config: PPOConfig, stats: RunningStats, obs: jax.Array) -> jax.Array:
-    """Network input for raw ``obs [..., d]`` (identity if not ``normalize_obs``)."""
+    """Network input for raw ``obs [..., d]``: the fixed standardisation
+    (``obs_shift``, ``obs_scale``) or the running statistics (``normalize_obs``);
+    the identity with neither."""
     obs = obs.astype(jnp.float32)
+    if config.obs_scale is not None:
+        shift = jnp.asarray(config.obs_shift, jnp.float32)
+        scale = jnp.asarray(config.obs_scale, jnp.float32)
+        return jnp.clip((obs - shift) / scale, -config.obs_clip, config.obs_clip)
     if not config.normalize_obs:
         return obs
     z = (obs - stats.mean) / jnp.sqrt(stats.var + 1e-8)

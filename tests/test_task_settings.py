@@ -1,0 +1,241 @@
+"""jaxirl.task_settings: the derived settings follow the module docstring's rules
+(checked from its constants, and literally on two tasks), ``derive(spec)`` reads the
+spec's facts, and ``RunConfig.resolved()`` fills from it and keeps a user's values."""
+
+import dataclasses
+import math
+
+import pytest
+
+import envs  # registers the environments
+from jaxirl import task_settings as ts
+from jaxirl.run_config import RunConfig
+from jaxirl.task_settings import (
+    ACTIONS_PER_SCALE,
+    ARMS,
+    DEMO_STATES,
+    EPOCH_STEPS,
+    MAX_EPOCHS,
+    MAX_ROLLOUT,
+    MIN_EPISODES,
+    MIN_EPOCHS,
+    MINIBATCH,
+    NUM_ENVS,
+    PATIENCE,
+    WHOLE_EPISODE,
+    TaskFacts,
+    derive,
+    derive_from_facts,
+    task_facts,
+)
+
+
+def facts(horizon=50, action_size=1, discrete=False, obs_size=4, terminates=False):
+    return TaskFacts(obs_size=obs_size, action_size=action_size, discrete=discrete,
+                     horizon=horizon, terminates=terminates)
+
+
+def expected_updates(f: TaskFacts) -> int:
+    scale = 1 if f.discrete else math.ceil(f.action_size / ACTIONS_PER_SCALE)
+    return max(1, round(EPOCH_STEPS * scale / (NUM_ENVS * ts.rollout_steps(f.horizon))))
+
+
+# ------------------------------------------------------------ literal cases
+def test_reach_d16_literally():
+    """Every number stated: a change to any constant of the rules fails here."""
+    s = derive_from_facts(facts(horizon=50, action_size=16, obs_size=16))
+    assert (s.demo_episodes, s.demo_steps) == (100, 50)
+    assert s.k_candidates == (2, 3, 4, 5, 6, 8) and s.bandit_trials == 12
+    assert (s.epochs, s.fixed_epochs, s.min_epochs, s.fresh_epochs, s.patience) == (
+        20, 10, 5, 20, 3)
+    assert s.ppo_updates == 125  # 50_000 steps x ceil(16 / 8) over 16 envs x 50 steps
+    assert s.ppo == {
+        "num_envs": 16, "num_steps": 50, "update_epochs": 4, "num_minibatches": 4,
+        "gamma": 0.95, "gae_lambda": 0.95, "clip_eps": 0.2, "ent_coef": 0.0,
+        "lr": 1e-3, "anneal_lr": True, "anneal_horizon": 2500, "anneal_floor": 0.1,
+        "normalize_obs": False, "normalize_reward": True, "reward_scale": 1.0,
+        "init_log_std": -0.5,
+    }
+
+
+def test_cartpole_v1_literally():
+    s = derive_from_facts(facts(horizon=500, action_size=2, discrete=True,
+                                terminates=True))
+    assert (s.demo_episodes, s.demo_steps) == (10, 500)
+    p = s.ppo
+    assert (p["num_steps"], p["num_minibatches"]) == (128, 8)  # 2048 = 8 x 256
+    assert p["gamma"] == pytest.approx(0.99)
+    assert (p["ent_coef"], "init_log_std" in p) == (0.01, False)
+    assert s.ppo_updates == 24  # round(50_000 / 2048)
+    assert p["anneal_horizon"] == 480
+
+
+# ------------------------------------------------------------ the rules
+@pytest.mark.parametrize("horizon,steps,gamma", [
+    (50, 50, 0.95), (100, 100, 0.95), (200, 200, 0.975), (256, 256, 1 - 5 / 256),
+    (257, 128, 1 - 5 / 257), (500, 128, 0.99), (1000, 128, 0.995),
+    (5000, 128, 0.995), (1, 1, 0.95),
+])
+def test_rollout_and_discount(horizon, steps, gamma):
+    assert ts.rollout_steps(horizon) == steps
+    assert ts.discount(horizon) == pytest.approx(gamma)
+    assert 0.95 <= ts.discount(horizon) <= 0.995
+    p = derive_from_facts(facts(horizon=horizon)).ppo
+    assert p["num_steps"] == steps and p["gamma"] == pytest.approx(gamma)
+    assert ts.rollout_steps(horizon) == (horizon if horizon <= WHOLE_EPISODE else 128)
+
+
+@pytest.mark.parametrize("horizon", [1, 7, 50, 200, 499, 500, 999, 1000, 1001, 3000])
+def test_demonstrations_are_whole_episodes_of_enough_states(horizon):
+    s = derive_from_facts(facts(horizon=horizon))
+    assert s.demo_steps == min(horizon, MAX_ROLLOUT)
+    assert s.demo_episodes == max(MIN_EPISODES, math.ceil(DEMO_STATES / s.demo_steps))
+    assert s.demo_episodes * s.demo_steps >= DEMO_STATES
+    assert s.demo_episodes >= MIN_EPISODES
+    if horizon >= MAX_ROLLOUT:
+        assert (s.demo_steps, s.demo_episodes) == (1000, 10)
+
+
+@pytest.mark.parametrize("horizon", [50, 200, 1000])
+def test_updates_grow_with_continuous_action_size(horizon):
+    base = derive_from_facts(facts(horizon=horizon, action_size=1)).ppo_updates
+    for m in [1, 2, 7, 8, 9, 16, 17, 24, 64]:
+        f = facts(horizon=horizon, action_size=m)
+        s = derive_from_facts(f)
+        assert s.ppo_updates == expected_updates(f)
+        scale = math.ceil(m / ACTIONS_PER_SCALE)
+        # scale times the epoch's environment steps, up to rounding
+        steps = NUM_ENVS * ts.rollout_steps(horizon)
+        assert abs(s.ppo_updates * steps - EPOCH_STEPS * scale) <= steps / 2
+        assert abs(s.ppo_updates - scale * base) <= scale  # each rounded on its own
+        assert s.ppo["anneal_horizon"] == MAX_EPOCHS * s.ppo_updates
+    assert (derive_from_facts(facts(horizon=horizon, action_size=9)).ppo_updates
+            > derive_from_facts(facts(horizon=horizon, action_size=8)).ppo_updates)
+
+
+@pytest.mark.parametrize("horizon", [50, 500])
+def test_updates_do_not_grow_with_discrete_actions(horizon):
+    updates = {derive_from_facts(facts(horizon=horizon, action_size=m, discrete=True)
+                                 ).ppo_updates for m in [2, 3, 9, 17, 100]}
+    f = facts(horizon=horizon, discrete=True)
+    assert updates == {expected_updates(f)}
+    # a discrete task's epoch is the unscaled one
+    assert updates == {derive_from_facts(facts(horizon=horizon, action_size=1)).ppo_updates}
+
+
+def test_minibatches_divide_the_batch():
+    for horizon in range(1, 300):
+        p = derive_from_facts(facts(horizon=horizon)).ppo
+        batch = p["num_envs"] * p["num_steps"]
+        n = p["num_minibatches"]
+        assert p["num_envs"] == NUM_ENVS
+        assert batch % n == 0 and n >= 1
+        assert n <= max(1, batch // MINIBATCH)
+        assert n == ts._minibatches(batch)
+        # the largest such divisor
+        assert not any(batch % k == 0 for k in range(n + 1, batch // MINIBATCH + 1))
+    assert ts._minibatches(800) == 4
+    assert ts._minibatches(2048) == 8  # 10 and 9 do not divide it
+    assert ts._minibatches(100) == 1 and ts._minibatches(1) == 1
+    assert ts._minibatches(16 * 37) == 2
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_entropy_and_initial_spread(discrete):
+    p = derive_from_facts(facts(action_size=3, discrete=discrete)).ppo
+    if discrete:
+        assert p["ent_coef"] == 0.01 and "init_log_std" not in p
+    else:
+        assert p["ent_coef"] == 0.0 and p["init_log_std"] == -0.5
+
+
+@pytest.mark.parametrize("f", [facts(), facts(horizon=1000, action_size=17),
+                               facts(horizon=500, action_size=2, discrete=True,
+                                     terminates=True)])
+def test_arms_budgets_and_patience(f):
+    s = derive_from_facts(f)
+    assert s.k_candidates == ARMS and s.bandit_trials == 2 * len(ARMS)
+    assert (s.epochs, s.fresh_epochs) == (MAX_EPOCHS, MAX_EPOCHS)
+    assert (s.min_epochs, s.fixed_epochs, s.patience) == (
+        MIN_EPOCHS, 2 * MIN_EPOCHS, PATIENCE)
+    assert s.ppo["anneal_horizon"] == MAX_EPOCHS * s.ppo_updates
+    assert s.ppo["anneal_lr"] is True and s.ppo["normalize_reward"] is True
+    assert s.ppo["normalize_obs"] is False
+
+
+def test_obs_size_and_termination_change_nothing():
+    base = derive_from_facts(facts(obs_size=4, terminates=False))
+    for f in [facts(obs_size=100), facts(terminates=True)]:
+        assert derive_from_facts(f) == base
+
+
+# -------------------------------------------------------------- from a spec
+@pytest.mark.parametrize("name,obs,act,discrete,horizon,terminates", [
+    ("reach/d16", 16, 16, False, 50, False),
+    ("Pendulum-v1", 3, 1, False, 200, False),
+    ("CartPole-v1", 4, 2, True, 500, True),
+])
+def test_task_facts_and_derive_read_the_spec(name, obs, act, discrete, horizon,
+                                             terminates):
+    spec = envs.get_spec(name)
+    f = task_facts(spec)
+    assert f == TaskFacts(obs_size=obs, action_size=act, discrete=discrete,
+                          horizon=horizon, terminates=terminates)
+    assert derive(spec) == derive_from_facts(f)
+
+
+def test_pendulum_derived():
+    s = derive(envs.get_spec("Pendulum-v1"))
+    assert s.demo_steps == 200 and s.demo_episodes == 25
+    assert s.ppo["num_steps"] == 200 and s.ppo["gamma"] == pytest.approx(0.975)
+    assert s.ppo["num_minibatches"] == 16 and s.ppo_updates == 16  # round(15.625)
+
+
+# ------------------------------------------------------------ RunConfig
+FILLED = {"epochs": "epochs", "fresh_epochs": "fresh_epochs", "min_epochs": "min_epochs",
+          "patience": "patience", "ppo_updates": "ppo_updates",
+          "expert_episodes": "demo_episodes", "expert_steps": "demo_steps",
+          "k_candidates": "k_candidates", "bandit_trials": "bandit_trials"}
+
+
+def test_resolved_fills_from_derive():
+    d = derive(envs.get_spec("reach/d16"))
+    r = RunConfig(env="reach/d16").resolved()
+    for field, setting in FILLED.items():
+        assert getattr(r, field) == getattr(d, setting), field
+    assert dict(r.ppo) == d.ppo
+    assert r.absorbing is False
+    assert r.env == envs.get_spec("reach/d16")
+    assert r.fresh_budget == d.fresh_epochs
+
+
+def test_resolved_keeps_the_users_values():
+    d = derive(envs.get_spec("reach/d16"))
+    r = RunConfig(env="reach/d16", epochs=3, patience=0, min_epochs=1, ppo_updates=7,
+                  fresh_epochs=4, expert_episodes=2, k_candidates=(3,)).resolved()
+    assert (r.epochs, r.patience, r.min_epochs, r.ppo_updates, r.fresh_epochs) == (
+        3, 0, 1, 7, 4)
+    assert (r.expert_episodes, r.k_candidates) == (2, (3,))
+    assert (r.expert_steps, r.bandit_trials) == (d.demo_steps, d.bandit_trials)
+
+
+def test_methods_without_a_criterion_take_the_fixed_epochs():
+    d = derive(envs.get_spec("reach/d16"))
+    assert RunConfig(env="reach/d16", method="bc").resolved().epochs == d.fixed_epochs
+    assert (RunConfig(env="reach/d16", method="gail").resolved().epochs
+            == 2 * d.fixed_epochs)  # GAIL's epoch_scale
+    assert RunConfig(env="reach/d16", method="poly").resolved().epochs == d.epochs
+
+
+def test_resolved_ppo_is_derived_with_the_users_on_top():
+    d = derive(envs.get_spec("reach/d16"))
+    cfg = RunConfig(env="reach/d16", ppo=(("gamma", 0.9), ("lr", 3e-4)))
+    r = cfg.resolved()
+    assert dict(r.ppo) == {**d.ppo, "gamma": 0.9, "lr": 3e-4}
+    assert r.ppo == tuple(sorted(r.ppo))  # sorted pairs: hashable, order-free
+    assert cfg.ppo == (("gamma", 0.9), ("lr", 3e-4))  # the caller's left as it was
+
+    back = RunConfig.from_dict(r.to_dict())
+    assert back == dataclasses.replace(r, env="reach/d16")
+    assert back.resolved() == r
+    assert RunConfig.from_dict(cfg.to_dict()).resolved() == r
