@@ -11,7 +11,8 @@ The family (``draw(seed)`` says which member a seed is):
 - **dynamics**: ``integrator`` (``p' = p + speed u``), ``double`` (``v' = (1 -
   damping) v + dt u``, ``p' = p + dt v'``) or ``pendulum`` (``double`` with a pull
   ``-stiffness sin(pi p)`` toward the nearest integer, so holding the goal needs a
-  steady push), in ``n`` controlled coordinates;
+  steady push; with discrete actions, at most ``HOLD_SHARE`` of one push a step in
+  all), in ``n`` controlled coordinates;
 - **a goal off the origin** in every controlled coordinate, fixed for the task;
 - **distractors that move**: coordinates the action does not touch and the reward
   ignores, rotating in pairs at their own rates (one decays alone where their
@@ -19,7 +20,8 @@ The family (``draw(seed)`` says which member a seed is):
 - **a rotated observation** on half the tasks: the physical coordinates reach the
   observation through a random orthogonal matrix, so no observed coordinate is a
   relevant one alone;
-- **terminating** (the episode ends within ``SUCCESS`` of the goal) or
+- **terminating** (the episode ends within ``SUCCESS`` of the goal in every
+  coordinate's share, ``Task.radius``) or
   **fixed-horizon**, a horizon of 50 to 200 steps;
 - **continuous** actions in ``[-1, 1]^n`` or **discrete** ones (``2n + 1``: nothing,
   or a push of +-1 along one coordinate), at most ``MAX_DISCRETE`` coordinates;
@@ -51,6 +53,7 @@ DYNAMICS = ("integrator", "double", "pendulum")
 MAX_OBS = 40
 MAX_DISCRETE = 4
 SUCCESS = 0.1
+HOLD_SHARE = 0.5  # discrete actions: the steady push the goal needs, at most
 DT = 0.1
 
 
@@ -79,6 +82,12 @@ class Task:
         """Physical coordinates: the controlled state, then the distractors."""
         per = 1 if self.dynamics == "integrator" else 2
         return per * self.n + self.distractors
+
+    @property
+    def radius(self) -> float:
+        """Where a terminating task ends: within ``SUCCESS`` of the goal a coordinate
+        (``SUCCESS * sqrt(n)``)."""
+        return SUCCESS * float(np.sqrt(self.n))
 
     def describe(self) -> dict:
         """The task's draws, as JSON (the benchmark's record)."""
@@ -110,13 +119,19 @@ def draw(seed: int) -> Task:
     horizon = int(rng.choice([50, 100, 200]))
     if dynamics == "integrator":  # the demonstrator must reach the goal in time
         horizon = max(horizon, int(np.ceil(3.0 / speed)))
+    terminates = bool(rng.random() < 0.5)
+    action_cost = float(rng.uniform(0.05, 0.2)) if rng.random() < 0.5 else 0.0
+    goal = rng.uniform(-0.8, 0.8, n)
+    rates = rng.uniform(0.05, 0.3, distractors // 2)
+    damping, stiffness = float(rng.uniform(0.05, 0.2)), float(rng.uniform(0.2, 1.0))
+    if discrete:  # one unit push a step in all: holding the goal must fit in it
+        hold = float(np.abs(np.sin(np.pi * goal)).sum())
+        stiffness = min(stiffness, HOLD_SHARE / max(hold, 1e-6))
     return Task(
         seed=int(seed), dynamics=dynamics, n=n, distractors=distractors,
-        discrete=discrete, terminates=bool(rng.random() < 0.5), horizon=horizon,
-        action_cost=float(rng.uniform(0.05, 0.2)) if rng.random() < 0.5 else 0.0,
-        goal=rng.uniform(-0.8, 0.8, n), rotation=rotation,
-        rates=rng.uniform(0.05, 0.3, distractors // 2), speed=speed,
-        damping=float(rng.uniform(0.05, 0.2)), stiffness=float(rng.uniform(0.2, 1.0)),
+        discrete=discrete, terminates=terminates, horizon=horizon,
+        action_cost=action_cost, goal=goal, rotation=rotation, rates=rates,
+        speed=speed, damping=damping, stiffness=stiffness,
         gains=(float(rng.uniform(2.0, 4.0)), float(rng.uniform(1.5, 3.0))),
     )
 
@@ -185,7 +200,8 @@ class RandomTask(Env):
         x = _dynamics(t, state.pipeline_state, _forces(t, action, jnp))
         obs = self._rot @ x
         dist = _distance(t, x[: t.n], jnp)
-        done = (dist < SUCCESS).astype(jnp.float32) if t.terminates else state.done
+        done = (jnp.maximum(state.done, (dist < t.radius).astype(jnp.float32))
+                if t.terminates else state.done)
         reward = -dist - _cost(t, action, jnp)
         return state.replace(pipeline_state=x, obs=obs, reward=reward, done=done)
 
