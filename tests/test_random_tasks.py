@@ -11,7 +11,7 @@ import pytest
 
 import envs
 from envs.episodes import evaluate_policy
-from envs.random_tasks import DYNAMICS, MAX_OBS, SUCCESS, RandomTask, demonstrator, draw
+from envs.random_tasks import DYNAMICS, MAX_OBS, RandomTask, demonstrator, draw
 
 EPISODES = 8
 BENCHMARK_SEEDS = list(range(24))  # the held-out benchmark's tasks

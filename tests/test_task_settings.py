@@ -5,6 +5,8 @@ spec's facts, and ``RunConfig.resolved()`` fills from it and keeps a user's valu
 import dataclasses
 import math
 
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import envs  # registers the environments
@@ -239,3 +241,54 @@ def test_resolved_ppo_is_derived_with_the_users_on_top():
     assert back == dataclasses.replace(r, env="reach/d16")
     assert back.resolved() == r
     assert RunConfig.from_dict(cfg.to_dict()).resolved() == r
+
+
+def test_ppo_flag_parses_each_field_as_its_type_and_refuses_the_rest():
+    from jaxirl import cli
+    from jaxirl.errors import UserError
+
+    got = dict(cli.ppo_settings(["gamma=0.9", "hidden_sizes=32,32",
+                                 "anneal_horizon=none", "normalize_obs=true",
+                                 "num_envs=8", "activation=relu"]))
+    assert got == {"gamma": 0.9, "hidden_sizes": (32, 32), "anneal_horizon": None,
+                   "normalize_obs": True, "num_envs": 8, "activation": "relu"}
+    for bad, msg in (("gama=0.9", "PPOConfig field"), ("gamma", "FIELD=VALUE"),
+                     ("num_envs=eight", "cannot read"), ("normalize_obs=yes",
+                                                         "cannot read"),
+                     ("num_updates=3", "--ppo-updates")):
+        with pytest.raises(UserError, match=msg):
+            cli.ppo_settings([bad])
+
+
+def test_the_ppo_flag_reaches_the_runs_ppo(tmp_path):
+    # --ppo on the command line: in the resolved config, and in the compiled step's
+    # PPOConfig (with the demonstrations' standardisation added by the run)
+    from jaxirl import cli, pipeline, train
+
+    args = train.build_parser().parse_args(
+        ["--env", "reach/d4", "--ppo", "gamma=0.9", "--out", str(tmp_path / "r")])
+    cfg = cli.run_config(args)
+    assert dict(cfg.ppo)["gamma"] == 0.9
+    assert pipeline.static_config(*pipeline.shapes(cfg)).ppo.gamma == 0.9
+
+
+def test_the_policys_input_is_standardised_by_the_demonstrations():
+    from types import SimpleNamespace
+
+    from jaxirl import pipeline, ppo
+    from jaxirl.run_config import RunConfig
+
+    cfg = RunConfig(env="reach/d4").resolved()
+    obs = np.array([[0.0, 1.0, 5.0, 2.0], [2.0, 3.0, 5.0, 2.0]], np.float32)
+    got = dict(pipeline.with_demonstrations(cfg, SimpleNamespace(expert_obs=obs)).ppo)
+    np.testing.assert_allclose(got["obs_shift"], [1.0, 2.0, 5.0, 2.0])
+    # the spread, with a floor of a thousandth of the largest where the expert is still
+    np.testing.assert_allclose(got["obs_scale"], [1.0, 1.0, 1e-3, 1e-3], rtol=1e-6)
+    pcfg = ppo.PPOConfig(**{k: v for k, v in got.items()})
+    z = ppo.normalize_obs(pcfg, None, jnp.asarray(obs))
+    np.testing.assert_allclose(z[:, :2], [[-1.0, -1.0], [1.0, 1.0]], atol=1e-6)
+    # a user's own normalisation is kept as it is
+    mine = dataclasses.replace(cfg, ppo=(("normalize_obs", True),))
+    assert pipeline.with_demonstrations(mine, SimpleNamespace(expert_obs=obs)) is mine
+    with pytest.raises(ValueError, match="not both"):
+        ppo.PPOConfig(normalize_obs=True, obs_shift=(0.0,), obs_scale=(1.0,))
