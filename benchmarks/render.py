@@ -406,6 +406,11 @@ def heldout_page(src: Source, page_dir: str) -> str:
     n = sum(t["result"]["learnt"] for t in rec["tasks"])
     share = n / len(rec["tasks"]) if rec["tasks"] else 0.0
     fresh = [t["result"]["fresh"] for t in rec["tasks"]]
+    kinds = []
+    for ends, name in ((False, "fixed-horizon"), (True, "terminating")):
+        group = [t for t in rec["tasks"] if t["task"]["terminates"] == ends]
+        kinds.append(f"{sum(t['result']['learnt'] for t in group)} of {len(group)} "
+                     f"{name} (IQM {iqm_cell([t['result']['fresh'] for t in group])})")
     return (
         "## Held-out tasks\n\n"
         f"The defaults on {len(rec['tasks'])} tasks drawn by `random/<seed>` "
@@ -413,8 +418,9 @@ def heldout_page(src: Source, page_dir: str) -> str:
         "policy's normalised score on the learned reward, the best of the controls "
         "and the still policy, and whether the task was learnt (at "
         f"{rec['threshold']} of the demonstrator or more and ahead of every control "
-        f"and the still policy). **{n} of {len(rec['tasks'])} learnt ({share:.0%})**; "
-        f"IQM of the fresh policy {iqm_cell(fresh, with_ci=True, with_worst=True)}. "
+        f"and the still policy). **{n} of {len(rec['tasks'])} learnt ({share:.0%})**: "
+        f"{kinds[0]}, {kinds[1]}; IQM of the fresh policy "
+        f"{iqm_cell(fresh, with_ci=True, with_worst=True)}. "
         "Epochs: where the IRL run and the fresh policy stopped.\n\n"
         + table(["task", "dynamics", "controlled", "observed", "actions", "episodes",
                  "horizon", "action cost", "rotated", "fresh PPO, normalised",
