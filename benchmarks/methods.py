@@ -1,5 +1,5 @@
-"""The standard methods side by side: rbf, poly, GAIL, AIRL, BC and the
-nearest-expert-state reward in one harness.
+"""The standard methods side by side: rbf, poly, GAIL, AIRL, BC and the null kernel
+baselines (the nearest-expert-state reward, PWIL) in one harness.
 
     python benchmarks/methods.py [--envs seals/CartPole-v0,Pendulum-v1] [--seeds 3]
                                  [--methods rbf,poly,gail,airl,bc] [--episodes 100]
@@ -10,7 +10,8 @@ run, in this process (``jaxirl.runs.run``, a temporary run directory, the contro
 and the polynomial baseline off): the cached expert of that seed and its
 demonstrations, the method's default epochs, and the true return of the policy the
 method is scored by (its ``Method.scored_policy``: the fresh PPO policy on the learned
-reward for rbf, poly and AIRL, GAIL's own policy, the BC policy) over ``--episodes``
+reward for rbf, poly, AIRL and nearest, GAIL's and PWIL's own policies, the BC
+policy) over ``--episodes``
 gymnasium episodes. Normalised return: ``(score - random) / (expert - random)``
 (``scoring.normalised``) with that seed's expert (its demonstrations' mean return) and
 uniform random actions. The table gives, per method, the mean ± std over seeds of the

@@ -26,7 +26,9 @@ from jaxirl import (
 )
 from jaxirl.families import POLY, RBF
 from jaxirl.families import mlp as mlp_family
+from jaxirl.features import fit_standardiser
 from jaxirl.methods.nearest import NEAREST, nearest_params
+from jaxirl.methods.pwil import make_pwil
 from jaxirl.pipeline import index, stack
 from jaxirl.run_config import RunConfig
 
@@ -54,6 +56,9 @@ def _method(name, run_data, env=ENV):
         params = nearest_params(obs, 0)
         hp = irl.frozen(config.make_hparams())
         return m.step, lambda s: m.init(jax.random.key(s), params, hp), jnp.asarray(obs)
+    if name == "pwil":  # a fixed reward of the episode so far: its own step
+        m, std = make_pwil(static, 20), fit_standardiser(obs)
+        return m.step, lambda s: m.init(jax.random.key(s), jnp.asarray(obs), std), expert
     if name in ("rbf", "poly"):
         m = irl.make_irl(static, RBF if name == "rbf" else POLY)
         params = (widths.init_rbf(obs, 2, "learned", seed=0) if name == "rbf"
@@ -86,7 +91,7 @@ def test_each_method_runs_a_tiny_epoch_under_jit_and_vmap(name, run_data):
     assert np.asarray(stacked.epoch).tolist() == [1, 1] and _finite(m2)
     # Row 0 of the vmapped step is the single run with the same seed; the seeds differ.
     # (Reassociated float sums under vmap: equal to float32 noise, not bit for bit.)
-    key = "loss" if "loss" in m1 else "disc_loss"
+    key = next(k for k in ("loss", "disc_loss", "reward_return") if k in m1)
     np.testing.assert_allclose(m2[key][0], m1[key], rtol=1e-3, atol=1e-4)
     p1 = jax.tree.leaves(index(stacked, 0).ppo_state.params)
     p2 = jax.tree.leaves(index(stacked, 1).ppo_state.params)

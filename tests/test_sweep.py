@@ -133,14 +133,14 @@ def test_methods_argument(demo_file, capsys):
     assert sweep.main(["--env", "CartPole-v1", "--demos", demo_file, "--methods", "rbf,foo", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == ("error: unknown method 'foo'; valid methods: rbf, poly, gail, airl, "
-                   "bc, nearest"), err
+                   "bc, nearest, pwil"), err
     # 'all', and jaxirl.train's default epochs (twice the environment's for gail, airl).
     args = sweep.build_parser().parse_args(["--env", "CartPole-v1", "--methods", "all"])
     cfg = sweep.config_from_args(args)
     assert cfg.methods == methods.method_names()
     e = cfg.run.epochs
     assert cfg.method_epochs == {"rbf": e, "poly": e, "gail": 2 * e, "airl": 2 * e,
-                                 "bc": e, "nearest": e}
+                                 "bc": e, "nearest": e, "pwil": e}
     assert runs.method_config(cfg, "gail").epochs == 2 * e
     assert sweep.config_from_args(sweep.build_parser().parse_args([])).methods == ("rbf",)
 

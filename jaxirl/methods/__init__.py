@@ -1,4 +1,4 @@
-"""The field's standard methods in one harness: ``--method rbf|poly|gail|airl|bc|nearest``.
+"""The field's standard methods in one harness: ``--method rbf|poly|gail|airl|bc|nearest|pwil``.
 
 Each method is a ``Method`` value (``base.py``) in a registry, as a reward family is a
 ``RewardFamily``: its epoch step has the shape ``step(state, expert) -> (state,
@@ -19,6 +19,9 @@ method       epoch step                                           the policy sco
              actions under the PPO policy network
 ``nearest``  none: minus the distance to the nearest expert       fresh PPO on the reward
              state (a null kernel baseline, ``nearest.py``)
+``pwil``     none: PPO on PWIL's reward, a greedy Wasserstein     its own policy (a
+             coupling with the expert states (a null kernel       fresh one: nothing
+             baseline, ``pwil.py``)                               is learned)
 ===========  ===================================================  =====================
 
 Reward-learning methods (rbf, poly, airl) are scored by a fresh policy trained on the
@@ -53,10 +56,12 @@ from jaxirl.methods.base import (
 from jaxirl.methods.bc import BC_METHOD, BC_STEPS
 from jaxirl.methods.nearest import NEAREST_METHOD
 from jaxirl.methods.poly import POLY_METHOD, run_baseline
+from jaxirl.methods.pwil import PWIL_METHOD
 from jaxirl.methods.rbf import RBF_METHOD, configurations
 from jaxirl.methods.shared import scored_returns, sweep_config
 
-for _m in (RBF_METHOD, POLY_METHOD, GAIL_METHOD, AIRL_METHOD, BC_METHOD, NEAREST_METHOD):
+for _m in (RBF_METHOD, POLY_METHOD, GAIL_METHOD, AIRL_METHOD, BC_METHOD, NEAREST_METHOD,
+           PWIL_METHOD):
     register_method(_m)
 
 BASELINE = POLY_METHOD  # what runs beside a method whose ``baseline`` is set
