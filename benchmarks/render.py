@@ -354,16 +354,18 @@ def methods_page(src: Source, page_dir: str) -> str:
                 mean_std([r["score"] for r in rs], 1),
                 num(statistics.fmean(r["expert"] for r in rs), 1),
                 num(statistics.fmean(r["random"] for r in rs), 1),
-                mean_std(norm, 3), worst(norm, 3),
+                mean_std(norm, 3), iqm_cell(norm, with_ci=True), worst(norm, 3),
                 mean_std([r.get("epic") for r in rs], 3),
                 num(sum(walls), 0), " / ".join(num(w, 0) for w in walls)])
     return (
         "## Standard methods\n\n"
         "Each method's scored policy: true return and normalised return, mean ± std "
-        "over seeds and the worst seed; wall time of all seeds together and of each "
-        "(the first pays the compilations).\n\n"
+        "over seeds, the normalised IQM with its 95% stratified bootstrap interval, "
+        "and the worst seed; wall time of all seeds together and of each (the first "
+        "pays the compilations).\n\n"
         + table(["env", "method", "scored policy", "seeds", "return", "expert",
-                 "random", "normalised", "worst seed", "EPIC", "wall s (all seeds)",
+                 "random", "normalised", "IQM [95% CI]", "worst seed", "EPIC",
+                 "wall s (all seeds)",
                  "s per seed"], out)
         + "\n" + src.note(page_dir)
     )

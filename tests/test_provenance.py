@@ -159,15 +159,19 @@ def test_concurrent_claims_get_one_winner(tmp_path):
 
 @pytest.mark.slow
 def test_two_default_runs_at_once_with_an_empty_cache_both_finish(tmp_path):
+    # Both make the same demonstrations into one empty cache and pick one run
+    # directory name each; BC, the method with the fewest programs to compile, is
+    # enough for that.
     env = dict(os.environ, JAXIRL_CACHE=str(tmp_path / "cache"))
     cmd = [sys.executable, "-m", "jaxirl.train", "--env", "CartPole-v1",
-           "--demonstrator", "scripted", "--expert-episodes", "2", *TINY]
+           "--demonstrator", "scripted", "--expert-episodes", "2", *TINY,
+           "--method", "bc"]
     procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [e[-2000:] for _, e in outs]
     runs = sorted(os.listdir(tmp_path / "runs"))
-    assert runs == ["CartPole-v1-learned-s0", "CartPole-v1-learned-s0-1"]
+    assert runs == ["CartPole-v1-bc-s0", "CartPole-v1-bc-s0-1"]
     said = sorted(o.splitlines()[-1].split()[2] for o, _ in outs)
     assert said == [os.path.join("runs", r) for r in runs]
     for r in runs:  # each finished, with its own record

@@ -232,9 +232,11 @@ OTHERS = {
              "scored_policy": "irl_policy", "score": -150.0 - 10 * s,
              "expert": -148.0, "random": -1200.0, "normalised": 0.9 + 0.05 * s,
              "wall_s": 100.0 - 50 * s, "epic": None} for s in range(2)]},
-        # normalised 0.90, 0.95: 0.925 ± 0.025, worst 0.900; wall 100 + 50
+        # normalised 0.90, 0.95: 0.925 ± 0.025, IQM 0.925 (the interval spans both
+        # seeds), worst 0.900; wall 100 + 50
         [("| Pendulum-v1 | gail | irl_policy | 0,1 | -155.0 ± 5.0 | -148.0 | -1200.0 | "
-          "0.925 ± 0.025 | 0.900 | — | 150 | 100 / 50 |")], "results.md"),
+          "0.925 ± 0.025 | 0.925 [0.900, 0.950] | 0.900 | — | 150 | 100 / 50 |")],
+         "results.md"),
     "robustness.json": (
         {"benchmark": "robustness", "cli_args": [], "results": [
             {"env": "CartPole-v1", "source": "few-1", "demonstrator_return": 480.0,
