@@ -9,7 +9,16 @@ from __future__ import annotations
 
 from brax.envs.base import Env
 
-from envs import acrobot, brax_suite, cartpole, mountain_car, pendulum, random_tasks, reach
+from envs import (
+    acrobot,
+    brax_suite,
+    cartpole,
+    goal,
+    mountain_car,
+    pendulum,
+    random_tasks,
+    reach,
+)
 from envs._process import brax_envs
 from envs.spec import EnvSpec
 
@@ -35,6 +44,16 @@ for _spec in (
     mountain_car.SPEC, mountain_car.CONTINUOUS_SPEC, mountain_car.SEALS_SPEC,
 ):
     register(_spec)
+
+
+# The families whose members are made when first named: (is it a member's name, the
+# member's spec); brax's own environments as brax/<name>[@backend].
+_FAMILIES = (
+    (brax_suite.is_brax_name, brax_suite.brax_spec),
+    (reach.is_reach_name, reach.reach_spec),
+    (goal.is_goal_name, goal.goal_spec),
+    (random_tasks.is_random_name, random_tasks.random_spec),
+)
 
 
 def env_names() -> tuple[str, ...]:
@@ -69,20 +88,15 @@ def get_spec(env: str | EnvSpec | Env) -> EnvSpec:
     if isinstance(env, Env):
         return spec_of_env(env)
     if isinstance(env, str) and env not in _SPECS:  # a family's, made when first named
-        if brax_suite.is_brax_name(env):
-            spec = brax_suite.brax_spec(env)  # brax's own
-            return _SPECS.get(spec.name) or register(spec)
-        if reach.is_reach_name(env):
-            spec = reach.reach_spec(env)  # one spec a member, however it is spelled
-            return _SPECS.get(spec.name) or register(spec)
-        if random_tasks.is_random_name(env):
-            spec = random_tasks.random_spec(env)
-            return _SPECS.get(spec.name) or register(spec)
+        for is_member, member_spec in _FAMILIES:
+            if is_member(env):
+                spec = member_spec(env)  # one spec a member, however it is spelled
+                return _SPECS.get(spec.name) or register(spec)
     try:
         return _SPECS[env]
     except (KeyError, TypeError):
         raise ValueError(
             f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}, "
-            "brax's as brax/<name>[@backend], reach/d<d>[-r<r>], and the held-out "
-            "tasks random/<seed>"
+            "brax's as brax/<name>[@backend], reach/d<d>[-r<r>], goal/d<n>[-rel][-cost] "
+            "and the held-out tasks random/<seed>"
         ) from None

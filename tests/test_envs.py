@@ -312,7 +312,8 @@ def test_registered_with_brax():
 def test_unknown_env_lists_known():
     known = ", ".join(envs.env_names())
     pattern = (f"known environments: {re.escape(known)}, brax's as brax/<name>"
-               r".*, reach/d<d>\[-r<r>\], and the held-out tasks random/<seed>")
+               r".*, reach/d<d>\[-r<r>\], goal/d<n>\[-rel\]\[-cost\] and the held-out "
+               "tasks random/<seed>")
     with pytest.raises(ValueError, match=pattern):
         envs.make("NoSuchEnv-v0")
 
