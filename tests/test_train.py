@@ -214,14 +214,15 @@ def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, 
 
 @pytest.mark.slow
 def test_default_command_end_to_end(tmp_path):
-    # The README's main command, with its own expert cache: exits 0, writes every file,
-    # and on seals/CartPole-v0 (where a constant reward earns nothing) the fresh policy
-    # on the learned reward earns the expert's return, ahead of both controls.
+    # The README's main command: exits 0, writes every file, and on seals/CartPole-v0
+    # (where a constant reward earns nothing) the fresh policy on the learned reward
+    # earns the expert's return, ahead of both controls. The expert comes from the
+    # usual cache (trained there the first time): the same expert either way, keyed by
+    # the code that makes it; benchmarks/cold_run.py times a run with an empty cache.
     out = tmp_path / "run"
-    env = dict(os.environ, JAXIRL_CACHE=str(tmp_path / "cache"))
     proc = subprocess.run(
         [sys.executable, "-m", "jaxirl.train", "--out", str(out), "--quiet"],
-        capture_output=True, text=True, env=env,
+        capture_output=True, text=True,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     for f in RUN_FILES:
