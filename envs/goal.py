@@ -94,17 +94,9 @@ class Goal(Env):
         obs, n = np.asarray(obs), self.dim
         return np.clip((obs[:, n: 2 * n] - obs[:, :n]) / SPEED, -1, 1).astype(np.float32)
 
-    @property
-    def observation_size(self) -> int:
-        return (3 if self.relation else 2) * self.dim
-
-    @property
-    def action_size(self) -> int:
-        return self.dim
-
-    @property
-    def backend(self) -> str:
-        return "jax"
+    observation_size = property(lambda self: (3 if self.relation else 2) * self.dim)
+    action_size = property(lambda self: self.dim)
+    backend = property(lambda self: "jax")
 
 
 def name(dim: int, relation: bool = False, cost: bool = False) -> str:
