@@ -61,9 +61,9 @@ class Hparams(NamedTuple):
       width_mask: 1 lets the widths learn (the ``learned`` method), 0 freezes them.
       centre_mask: 1 lets the centres learn too.
       absorbing: 1 treats episode ends by termination as entering an absorbing state
-        of reward 0 for the rest of the horizon (DAC, Kostrikov et al. 2019): feature
-        expectations count the expert's and the policy's live states over that
-        horizon, and the reward's constant ``bias`` learns from the difference
+        of reward 0 for the rest of the horizon (DAC, Kostrikov et al. 2019): the
+        state weights still match means over each side's live states, and the
+        reward's constant ``bias`` learns from the difference of the live fractions
         (``jaxirl.losses``). 0: plain means over the states, the bias fixed.
     """
 

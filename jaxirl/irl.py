@@ -200,9 +200,9 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
       for every family, so a host can compile it once for several) and
       ``step(state, expert) -> (state, metrics)``, ``expert`` an
       ``Expert`` or the ``[N, d]`` expert states, where metrics hold ``gap``
-      (``||mu_E - mu_R||``, before the update; with ``hp.absorbing`` the live
-      fractions are one more feature), ``live`` (the rollout's live fraction; 1
-      without absorbing states), ``loss``,
+      (``||mu_E - mu_R||``, means over the live states, before the update; with
+      ``hp.absorbing`` the live fractions are one more feature), ``live`` (the
+      rollout's live fraction; 1 without absorbing states), ``loss``,
       ``rollout_return`` (mean true return of the rollout's first episodes, capped at
       ``rollout_steps``), ``reward_return`` (their mean return on the reward PPO
       trained on: what a fresh policy's stopping rule reads), ``ppo_return`` (mean true return of training episodes in the
@@ -244,7 +244,7 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
             policy_obs, weights, expert_live, policy_live,
         )
         # with absorbing states the live fraction is one more feature (the bias's)
-        gap = jnp.linalg.norm(expert_live * mu_e - policy_live * mu_p)
+        gap = jnp.linalg.norm(mu_e - mu_p)
         metrics = dict(
             gap=jnp.where(hp.absorbing > 0,
                           jnp.hypot(gap, expert_live - policy_live), gap),

@@ -14,12 +14,22 @@ the states of the expert's episodes and of the policy's first episodes.
 Episodes that *terminate* (a pole that falls, a car that reaches its goal) are shorter
 than the horizon ``H`` of the comparison (the IRL rollout's length). With
 ``Hparams.absorbing`` a terminated episode enters an absorbing state of reward 0 for
-the rest of ``H`` (DAC, Kostrikov et al. 2019, "Discriminator-Actor-Critic"), so each
-side's expectation is ``live * mean over its states``, with ``live`` the fraction of
-its ``H``-step horizon spent alive (``live_fraction``). The reward's constant ``bias``
-then has gradient ``live_R - live_E``: it rises when the policy dies sooner than the
-expert (surviving pays) and falls when the expert ends its episodes sooner (reaching
-the goal pays). Without terminations ``live`` is exactly 1 and nothing changes.
+the rest of ``H`` (DAC, Kostrikov et al. 2019, "Discriminator-Actor-Critic"), with
+``live`` each side's fraction of its ``H``-step horizon spent alive
+(``live_fraction``). The loss compares the two sides' state distributions and, apart
+from them, how long each lives:
+
+    L = E_rollouts[R] - E_expert[R] + (live_R - live_E) * b
+
+with ``b`` the reward's constant (``RewardFamily.offset``). The state weights move by
+``mu_E - mu_R``, means over each side's live states, whatever the live fractions; the
+constant by ``live_E - live_R``: it rises when the policy dies sooner than the expert
+(surviving pays) and falls when the expert ends its episodes sooner (reaching the goal
+pays). Weighting each side's mean by its live fraction instead (the occupancy over the
+whole horizon) shrinks the expert's features where its episodes are short: on a task
+that ends at the goal every state weight then turned negative, and the best place
+under the reward was away from every expert state. Without terminations ``live`` is
+exactly 1 and the term is 0.
 """
 
 from __future__ import annotations
@@ -87,7 +97,9 @@ def compute_feature_matching_loss(
         family.reward(params, policy_obs)[..., None], policy_weights
     )[0]
     r_expert = family.reward(params, expert_obs).mean()
-    loss = policy_live * r_policy - expert_live * r_expert
+    # each side's state distribution, and apart from it how long each side lives
+    loss = (r_policy - r_expert
+            + (policy_live - expert_live) * family.offset(params))
     for term in family.penalties(params, init_params, hp):
         loss = loss + term
     return loss

@@ -273,6 +273,30 @@ def test_absorbing_bias_gradient_is_the_live_fraction_gap(expert_obs):
         np.testing.assert_allclose(float(new.bias - params.bias), step, atol=1e-5)
 
 
+def test_absorbing_state_weights_match_live_means_whatever_the_live_fractions(expert_obs):
+    # The state weights move by mu_E - mu_R, means over each side's live states: an
+    # expert that ends its episodes a tenth of the way in (reaching its goal) does not
+    # shrink its features against a policy alive throughout; only the constant learns
+    # from the live fractions.
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    policy_obs = jnp.asarray(expert_obs[200:400].reshape(20, 10, 4) * 1.5)
+    w = jnp.ones((20, 10))
+    mu_e, mu_p = feature_expectations(RBF, params, jnp.asarray(expert_obs), policy_obs, w)
+    steps = []
+    for e_live, p_live in ((1.0, 1.0), (0.1, 1.0), (1.0, 0.3)):
+        hp = config.make_hparams(lr=1.0, absorbing=True)
+        opt_state = irl.make_optimizer(RBF, params, hp).init(params)
+        new, _, _ = irl.update_reward(RBF, params, opt_state, params, hp,
+                                      jnp.asarray(expert_obs), policy_obs, w,
+                                      jnp.float32(e_live), jnp.float32(p_live))
+        steps.append(np.asarray(new.weights - params.weights))
+        np.testing.assert_allclose(float(new.bias - params.bias), e_live - p_live,
+                                   atol=1e-5)
+    np.testing.assert_allclose(steps[0], np.asarray(mu_e - mu_p), rtol=1e-4, atol=1e-6)
+    for s in steps[1:]:
+        np.testing.assert_allclose(s, steps[0], rtol=1e-5, atol=1e-7)
+
+
 def test_absorbing_off_ignores_the_experts_live_fraction(machine, expert_obs):
     # hp.absorbing = 0 is the plain-means objective whatever Expert.live says, and an
     # [N, d] array is an Expert with live 1: one program, the same numbers.

@@ -167,4 +167,5 @@ ACTION_COST = RewardFamily(
     meta=_meta,
     template=_template,
     inputs=inputs,
+    offset=lambda p: _family(p.base).offset(p.base),
 )

@@ -55,6 +55,8 @@ class RewardFamily(NamedTuple):
         ``features`` read of a transition: the state (the default) or, for a reward of
         states and actions, both (``families.action_cost``). The IRL step and PPO's
         reward call it on the expert's and the policy's transitions.
+      offset: ``params -> []`` the reward's constant, what living is worth against an
+        absorbing state (``jaxirl.losses``; RBF and polynomial: ``bias``; default 0).
     """
 
     name: str
@@ -69,6 +71,7 @@ class RewardFamily(NamedTuple):
     meta: Callable[[Params], dict]
     template: Callable[[dict], Params]
     inputs: Callable[[jax.Array, Any], jax.Array] = states_only
+    offset: Callable[[Params], jax.Array] = lambda params: 0.0
 
 
 def standardised_rows(standardiser, states: jax.Array) -> tuple[jax.Array, tuple]:

@@ -69,4 +69,5 @@ POLY = RewardFamily(
     report=lambda p: {},
     meta=lambda p: {"state_dim": int(jnp.shape(p.standardiser.mean)[-1])},
     template=_template,
+    offset=lambda p: p.bias,
 )

@@ -187,6 +187,7 @@ RBF = RewardFamily(
     mask_grads=_mask_grads,
     penalties=_penalties,
     project=_project,
+    offset=lambda p: p.bias,
     report=lambda p: {"widths": rbf_widths(p)},
     meta=_meta,
     template=_template,
