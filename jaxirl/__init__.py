@@ -20,22 +20,19 @@ The public API (the documentation's API reference):
 
 Importing it imports ``envs`` first, whose ``_process`` module holds the toolkit's only
 process-wide side effects (an XLA flag, brax's import message). The host layer's names
-(``RunConfig``, ``Method``, ``get_method``, ``register_method``) load on first use, so
-importing the pure core (``jaxirl.irl``, ``jaxirl.ppo``, ...) loads neither gymnasium
-nor the demonstrations' I/O.
+(``RunConfig``, the methods, K and the initial reward, ``load_reward``,
+``epic_distance``) load on first use, so importing the pure core (``jaxirl.irl``,
+``jaxirl.ppo``, ...) loads neither gymnasium, scikit-learn, the checkpoint code nor
+the demonstrations' I/O.
 """
 
 import envs  # noqa: F401  (first: envs/_process.py, the process-wide side effects)
-from jaxirl.bandit import BanditResult, select_k
-from jaxirl.checkpoint import load_reward, load_reward_params
 from jaxirl.config import Hparams, StaticConfig, make_hparams
-from jaxirl.epic import epic_distance
 from jaxirl.families import POLY, RBF, RewardFamily
 from jaxirl.features import poly_features, rbf_features
 from jaxirl.irl import IRLState, make_irl
 from jaxirl.ppo import PPOConfig, default_config, make_ppo
 from jaxirl.reward import PolyParams, RBFParams, RBFReward, features, pad_rbf, reward
-from jaxirl.widths import WIDTH_METHODS, init_poly, init_rbf, init_rbf_info
 
 __all__ = [
     "POLY",
@@ -73,7 +70,12 @@ __all__ = [
 ]
 
 _HOST = {"RunConfig": "jaxirl.run_config", "Method": "jaxirl.methods",
-         "get_method": "jaxirl.methods", "register_method": "jaxirl.methods"}
+         "get_method": "jaxirl.methods", "register_method": "jaxirl.methods",
+         "BanditResult": "jaxirl.bandit", "select_k": "jaxirl.bandit",
+         "load_reward": "jaxirl.checkpoint", "load_reward_params": "jaxirl.checkpoint",
+         "epic_distance": "jaxirl.epic", "WIDTH_METHODS": "jaxirl.widths",
+         "init_poly": "jaxirl.widths", "init_rbf": "jaxirl.widths",
+         "init_rbf_info": "jaxirl.widths"}
 
 
 def __getattr__(name: str):

@@ -15,11 +15,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 CORE = ("jaxirl.features", "jaxirl.reward", "jaxirl.families", "jaxirl.losses",
         "jaxirl.irl", "jaxirl.ppo")
-# gymnasium and the modules built on it, and demonstrations I/O. (``jaxirl.checkpoint``
-# is left out: ``jaxirl/__init__.py`` imports it for ``load_reward``, so any
-# ``import jaxirl.<core module>`` loads it; no core module imports it.)
+# gymnasium and the modules built on it, demonstrations I/O, the checkpoint code and
+# scikit-learn (the host layer's K and initial reward: ``jaxirl/__init__.py`` loads
+# them on first use).
 EDGE = ("gymnasium", "envs.gymnasium_adapter", "envs.gymnasium_wrappers",
-        "envs.episodes", "jaxirl.demos")
+        "envs.episodes", "jaxirl.demos", "jaxirl.checkpoint", "sklearn")
 
 
 def loaded_after(*modules: str) -> list[str]:
