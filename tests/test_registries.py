@@ -42,7 +42,7 @@ def test_method_name_taken(monkeypatch):
 
 
 def test_family_name_taken(monkeypatch):
-    monkeypatch.setattr(families, "_FAMILIES", dict(families._FAMILIES))
+    monkeypatch.setattr(families.registry, "_FAMILIES", dict(families.registry._FAMILIES))
     mine = families.RBF._replace(report=lambda p: {})
     with pytest.raises(ValueError, match="already registered"):
         families.register_family(mine)

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxirl.families.base import RewardFamily
+from jaxirl.families.registry import family_of, get_family
 
 
 class ActionCostParams(NamedTuple):
@@ -42,12 +43,6 @@ class ActionCostParams(NamedTuple):
     weights: jax.Array
     low: jax.Array
     high: jax.Array
-
-
-def _family(params: Any) -> RewardFamily:
-    from jaxirl.families import family_of  # the registry imports this module
-
-    return family_of(params)
 
 
 def with_action_cost(base: Any, low, high) -> ActionCostParams:
@@ -100,14 +95,14 @@ def action_features(params: ActionCostParams, actions: jax.Array) -> jax.Array:
 def features(params: ActionCostParams, x: jax.Array) -> jax.Array:
     """``[..., F + 1]``: the base's features of the state, then the action's."""
     s, a = _split(params, x)
-    phi = _family(params.base).features(params.base, s)
+    phi = family_of(params.base).features(params.base, s)
     return jnp.concatenate([phi, action_features(params, a)], -1)
 
 
 def reward(params: ActionCostParams, x: jax.Array) -> jax.Array:
     """``[...]`` ``R_base(s) + v e(a)`` of ``[..., d + m]`` inputs."""
     s, a = _split(params, x)
-    return (_family(params.base).reward(params.base, s)
+    return (family_of(params.base).reward(params.base, s)
             + action_features(params, a) @ params.weights)
 
 
@@ -118,37 +113,35 @@ def on_states(params: Any) -> Any:
 
 
 def _labels(params: ActionCostParams) -> ActionCostParams:
-    return ActionCostParams(_family(params.base).labels(params.base), "weights",
+    return ActionCostParams(family_of(params.base).labels(params.base), "weights",
                             "frozen", "frozen")
 
 
 def _mask_grads(grads: ActionCostParams, hp) -> ActionCostParams:
-    return grads._replace(base=_family(grads.base).mask_grads(grads.base, hp))
+    return grads._replace(base=family_of(grads.base).mask_grads(grads.base, hp))
 
 
 def _penalties(params: ActionCostParams, init: ActionCostParams, hp):
     """The base's penalties and ``l2 v^2``."""
-    base = _family(params.base).penalties(params.base, init.base, hp)
+    base = family_of(params.base).penalties(params.base, init.base, hp)
     return (*base, hp.l2 * jnp.sum(params.weights**2))
 
 
 def _project(params: ActionCostParams, init: ActionCostParams, hp) -> ActionCostParams:
-    return params._replace(base=_family(params.base).project(params.base, init.base, hp))
+    return params._replace(base=family_of(params.base).project(params.base, init.base, hp))
 
 
 def _report(params: ActionCostParams) -> dict:
-    return {**_family(params.base).report(params.base), "action_weight": params.weights[0]}
+    return {**family_of(params.base).report(params.base), "action_weight": params.weights[0]}
 
 
 def _meta(params: ActionCostParams) -> dict:
-    base = _family(params.base)
+    base = family_of(params.base)
     return {**base.meta(params.base), "base": base.name,
             "action_dim": int(jnp.shape(params.low)[-1])}
 
 
 def _template(meta: dict) -> ActionCostParams:
-    from jaxirl.families import get_family
-
     zeros = jnp.zeros((int(meta["action_dim"]),), jnp.float32)
     return ActionCostParams(get_family(meta["base"]).template(meta),
                             jnp.zeros((1,), jnp.float32), zeros, zeros)
@@ -167,5 +160,5 @@ ACTION_COST = RewardFamily(
     meta=_meta,
     template=_template,
     inputs=inputs,
-    offset=lambda p: _family(p.base).offset(p.base),
+    offset=lambda p: family_of(p.base).offset(p.base),
 )
