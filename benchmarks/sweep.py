@@ -100,7 +100,7 @@ def _mib(fn, *args) -> float | None:
 
 def _fresh_machine(rc):
     jax.clear_caches()
-    pipeline._machine.cache_clear()
+    pipeline.machine._machine.cache_clear()
     pipeline.chunk_step.cache_clear()
     return pipeline.make_machine(rc, RBF).irl
 

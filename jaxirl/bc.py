@@ -13,7 +13,7 @@ harness's shape::
 The loss is ``-mean log pi(a_E | s_E) - ent_weight * entropy + l2_weight * ||theta||^2``
 (imitation's BC: entropy weight 1e-3, no L2). Where PPO normalises observations, the
 policy's statistics are the expert's (fixed). The critic is never trained. The state has
-the ``params``/``obs_norm`` fields of a policy, so ``jaxirl.pipeline.evaluate_policies``
+the ``params``/``obs_norm`` fields of a policy, so ``jaxirl.scoring.evaluate_policies``
 evaluates it as any PPO policy.
 """
 

@@ -120,8 +120,8 @@ def test_machine_init_is_one_program_with_the_eager_numbers():
             if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):
                 a, b = jax.random.key_data(a), jax.random.key_data(b)
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    assert (pipeline._policy_init(static.env_name, static.ppo)
-            is pipeline._policy_init(static.env_name, static.ppo))
+    assert (pipeline.machine._policy_init(static.env_name, static.ppo)
+            is pipeline.machine._policy_init(static.env_name, static.ppo))
 
 
 

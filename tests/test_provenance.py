@@ -83,7 +83,7 @@ def test_the_cache_path_changes_with_the_experts_code(tmp_path, monkeypatch):
 
     cfg = RunConfig(env="Pendulum-v1", cache_dir=str(tmp_path)).resolved()
     before = pipeline.demos_path(cfg)
-    monkeypatch.setattr(pipeline, "code_hash", lambda parts: "another-code")
+    monkeypatch.setattr(pipeline.data, "code_hash", lambda parts: "another-code")
     assert pipeline.demos_path(cfg) != before
 
 

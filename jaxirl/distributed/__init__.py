@@ -3,7 +3,7 @@
 A sweep over N processes is the one-process sweep run by each of them (SPMD): every
 process reads the same demonstrations and builds the same stacked configurations; the
 configuration axis is sharded over the global mesh of all processes' devices
-(``jaxirl.pipeline._sharding``: ``jax.devices()`` lists them all once
+(``jaxirl.pipeline.loop._sharding``: ``jax.devices()`` lists them all once
 ``jax.distributed.initialize`` has run), so each process trains the configurations
 its devices hold; host-side work on the rows (gymnasium episodes, reward agreement)
 is done by the process that owns them, and the results are gathered everywhere.
