@@ -53,6 +53,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       "demonstrations and the start states: never narrower than where a learner "
       "starts, coordinates the expert leaves as they were drawn all but ignored, "
       "--scale-floor unused (see jaxirl.geometry)")
+    a("--contrast", action=argparse.BooleanOptionalAction, default=True,
+      help="--geometry expert: shrink the directions along which the expert's states "
+      "are distributed as a random policy's (moving distractors, targets drawn at "
+      "reset: what no policy moves) to a twentieth, so the kernels ignore them "
+      "(see jaxirl.geometry) (default: %(default)s)")
     a("--action-cost", action="store_true",
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "

@@ -68,15 +68,18 @@ STD_FLOOR: float = 1e-6
 
 
 class Standardiser(NamedTuple):
-    """Per-dimension affine map ``z = (x - mean) / std`` fitted on expert states.
+    """Affine map ``z = ((x - mean) / std) @ basis`` fitted on expert states.
 
     Attributes:
         mean: ``[d]`` expert state mean.
         std: ``[d]`` expert state standard deviation, floored at ``STD_FLOOR``.
+        basis: ``[d, d]`` linear map of the standardised state (symmetric where a
+            geometry makes it: ``jaxirl.geometry``), or None: the identity.
     """
 
     mean: jax.Array
     std: jax.Array
+    basis: jax.Array | None = None
 
 
 def fit_standardiser(states: np.ndarray) -> Standardiser:
@@ -106,9 +109,24 @@ def standardise(std: Standardiser, x: jax.Array) -> jax.Array:
         x: ``[..., d]`` raw states.
 
     Returns:
-        ``[..., d]`` standardised states ``(x - mean) / std``.
+        ``[..., d]`` standardised states ``(x - mean) / std`` (times ``basis``).
     """
-    return (x - std.mean) / std.std
+    z = (x - std.mean) / std.std
+    return z if std.basis is None else z @ std.basis
+
+
+def basis_meta(std: Standardiser) -> dict:
+    """What a saved reward's ``meta`` records of ``std``: ``{"basis": 1}`` where it
+    has a basis, else nothing (the files of a reward without one stay as they were)."""
+    return {} if std.basis is None else {"basis": 1}
+
+
+def template_standardiser(meta: dict, d: int) -> Standardiser:
+    """An identity ``Standardiser`` of ``d`` float32 coordinates shaped as a saved
+    reward's ``meta`` says (``basis_meta``): what a checkpoint restores into."""
+    f32 = jnp.float32
+    basis = jnp.eye(d, dtype=f32) if meta.get("basis") else None
+    return Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32), basis)
 
 
 def forward_substitution(lower: jax.Array, b: jax.Array) -> jax.Array:

@@ -16,6 +16,18 @@ expert's sample counted by its runs (stretches of consecutive equal values): a
 coordinate fixed within an episode has one run an episode, so its sample is as many
 draws as there are episodes, not steps.
 
+What no action moves (``contrast``, on by default; ``--no-contrast``): from the same
+states of random play, two copies of the environment take two random actions and then
+the same ones (``action_differences``); the functionals of the observation on which
+the copies never differ (``uncontrolled``: a moving distractor, a target drawn at
+reset, a constant, through any rotation of the observation) are read by no policy,
+so the reward's kernels stretch along them to ``1 / RELEVANCE_FLOOR`` of their length
+(``contrasted``) and measure every other direction as before. Otherwise a kernel
+on 20 distractors and 4 controlled coordinates varies more with the distractors than
+with the goal, and a fresh learner finds no slope toward it. An environment whose
+every direction an action moves gets the units above unchanged (no ``basis``: the
+same reward, bit for bit).
+
 ``relevance``: units from the data alone, nothing to set per environment::
 
     s_j   = max(expert_std_j, start_std_j) / max(rho_j, RELEVANCE_FLOOR)
@@ -52,6 +64,11 @@ from jaxirl.features import STD_FLOOR, Standardiser, fit_standardiser
 from jaxirl.widths import floored_standardiser
 
 RELEVANCE_FLOOR = 0.05
+CONTRAST_ENVS = 32
+CONTRAST_WARMUP = 50
+CONTRAST_RIDGE = 1e-6
+CONTROL_TOL = 1e-5
+CONTRAST_LOOKAHEAD = 16
 DROPPED_STD = 1e6
 AS_DRAWN_ALPHA = 1e-3
 
@@ -104,11 +121,99 @@ def relevance_standardiser(expert: np.ndarray, start: np.ndarray) -> Standardise
 def expert_units(cfg, expert_obs: np.ndarray) -> Standardiser | None:
     """The ``expert`` geometry: the expert's std, each at least ``cfg.scale_floor``
     times the spread of the environment's start states, except where the expert
-    leaves a coordinate as drawn (module docstring); None (the expert's own, fitted
-    with the centres) for a floor of 0."""
+    leaves a coordinate as drawn, and the directions no policy moves all but ignored
+    (module docstring); None (the expert's own, fitted with the centres) for a floor
+    of 0."""
     if not cfg.scale_floor:
         return None
-    return expert_standardiser(expert_obs, _start_obs(cfg.spec), cfg.scale_floor)
+    fit = expert_standardiser(expert_obs, _start_obs(cfg.spec), cfg.scale_floor)
+    if not cfg.contrast:
+        return fit
+    return contrasted(fit, _differences(cfg.spec), _start_obs(cfg.spec))
+
+
+def action_differences(spec, lookahead: int, envs_n: int = CONTRAST_ENVS,
+                       seed: int = 0) -> np.ndarray:
+    """``[M, d]``: how far apart the observations of two copies of the environment
+    drift when, from the same state (``envs_n`` environments after up to half an
+    episode of random play), one copy takes one random action and the other another,
+    and both then take the same random actions for up to ``lookahead`` steps (while
+    neither episode has ended). A coordinate no action moves is exactly equal in both
+    copies: the environments are deterministic given their state."""
+    import jax
+
+    rng = np.random.default_rng(seed)
+    warm = max(1, min(int(spec.time_limit) // 2, CONTRAST_WARMUP))
+
+    def acts(n):
+        a = spec.random_actions(rng, n * envs_n)
+        return a.reshape((n, envs_n) + a.shape[1:])
+
+    env = envs.make_training_env(spec, envs_n)
+    warm_a, first, common = acts(warm), acts(2), acts(lookahead)
+
+    def play(state, a):
+        return env.step(state, a), None
+
+    def branch(state, a0):
+        nxt = env.step(state, a0)
+
+        def follow(carry, a):
+            st, live = carry
+            obs = st.info["final_obs"]
+            live = live * (1.0 - st.done)
+            return (env.step(st, a), live), (obs, live)
+
+        return jax.lax.scan(follow, (nxt, jax.numpy.ones_like(nxt.done)), common)[1]
+
+    @jax.jit
+    def run(key):
+        state = jax.lax.scan(play, env.reset(key), warm_a)[0]
+        (o1, l1), (o2, l2) = branch(state, first[0]), branch(state, first[1])
+        return o1 - o2, l1 * l2
+
+    diff, live = (np.asarray(x, np.float64) for x in run(jax.random.key(seed)))
+    return diff[live > 0].reshape(-1, diff.shape[-1])
+
+
+def uncontrolled(differences: np.ndarray, tol: float = CONTROL_TOL) -> np.ndarray:
+    """``[d, u]`` the functionals ``x @ w`` of the observation that no action changes:
+    the complement of the span of ``differences [M, d]`` (``action_differences``),
+    each coordinate first scaled by its own largest difference (so that no unit makes
+    a coordinate the actions move look still), its singular values under ``tol`` of
+    the largest counted as none."""
+    d = differences.shape[-1]
+    scale = np.abs(differences).max(0) if len(differences) else np.zeros(d)
+    if not scale.any():
+        return np.eye(d)[:, :0] if len(differences) == 0 else np.eye(d)
+    unit = np.where(scale > 0, scale, 1.0)
+    _, sv, vt = np.linalg.svd(differences / unit, full_matrices=True)
+    rank = int(np.sum(sv > tol * sv.max()))
+    return vt[rank:].T / unit[:, None]
+
+
+def contrasted(fit: Standardiser, differences: np.ndarray,
+               states: np.ndarray) -> Standardiser:
+    """``fit`` with what no action moves shrunk to ``RELEVANCE_FLOOR`` of its length.
+
+    ``W`` (``uncontrolled``) reads the coordinates no action moves; they vary as the
+    environment's start states ``[S, d]`` show, along ``U = S W`` (``S`` their
+    covariance in ``fit``'s units: where the reset draws what no action moves apart
+    from the rest, that is where it moves, and nowhere else).
+    ``basis = (I - (1 - floor) P)^T`` with ``P = U (W^T U)^-1 W^T`` the projection
+    onto ``U`` along every direction an action moves, so the kernels stretch along
+    ``U`` and measure the rest as before. ``fit`` itself where every direction moves.
+    """
+    mean, std = np.asarray(fit.mean, np.float64), np.asarray(fit.std, np.float64)
+    w = uncontrolled(differences) * std[:, None]  # functionals of z = (x - mean) / std
+    if w.shape[1] == 0:
+        return fit
+    z = (states - mean) / std
+    z = z - z.mean(0)
+    u = (z.T @ z / len(z)) @ w
+    inner = w.T @ u + CONTRAST_RIDGE * np.eye(w.shape[1])
+    proj = u @ np.linalg.solve(inner, w.T)
+    return fit._replace(basis=(np.eye(len(std)) - (1.0 - RELEVANCE_FLOOR) * proj).T)
 
 
 def expert_standardiser(expert: np.ndarray, start: np.ndarray,
@@ -141,6 +246,12 @@ def _start_obs(spec) -> np.ndarray:
     return envs.start_obs(spec)
 
 
+@functools.lru_cache(maxsize=8)
+def _differences(spec) -> np.ndarray:
+    lookahead = max(CONTRAST_LOOKAHEAD, spec.observation_size + 1)
+    return action_differences(spec, min(lookahead, int(spec.time_limit)))
+
+
 class Geometry(NamedTuple):
     """A geometry as a value.
 
@@ -160,3 +271,4 @@ GEOMETRIES: dict[str, Geometry] = {
     "expert": Geometry(expert_units, bandit_in_units=False),
     "relevance": Geometry(relevance_units, bandit_in_units=True),
 }
+

@@ -152,6 +152,8 @@ class RBFReward(nn.Module):
                 "mask": jnp.asarray(params.mask),
                 "mean": jnp.asarray(params.standardiser.mean),
                 "std": jnp.asarray(params.standardiser.std),
+                **({} if params.standardiser.basis is None
+                   else {"basis": jnp.asarray(params.standardiser.basis)}),
             },
         }
 
@@ -176,7 +178,8 @@ class RBFReward(nn.Module):
             weights=p["weights"],
             bias=c["bias"],
             mask=c["mask"],
-            standardiser=Standardiser(mean=c["mean"], std=c["std"]),
+            standardiser=Standardiser(mean=c["mean"], std=c["std"],
+                                      basis=c.get("basis")),
         )
 
     def _defaults(self) -> dict[str, dict[str, Any]]:
@@ -208,9 +211,14 @@ class RBFReward(nn.Module):
             "mask": (self.k_max,),
             "mean": (self.dim,),
             "std": (self.dim,),
+            "basis": (self.dim, self.dim),
         }
         values: dict[str, dict[str, Any]] = {"params": {}, "constants": {}}
-        for col, names in (("params", _TRAINABLE), ("constants", _CONSTANTS)):
+        basis = ()  # a standardiser's basis: in init_params, or in the variables given
+        if "basis" in defaults["constants"] or self.has_variable("constants", "basis"):
+            basis = ("basis",)
+            defaults["constants"].setdefault("basis", jnp.eye(self.dim))
+        for col, names in (("params", _TRAINABLE), ("constants", _CONSTANTS + basis)):
             for name in names:
                 init = defaults[col][name]
                 if init.shape != shapes[name]:

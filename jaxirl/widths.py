@@ -213,6 +213,7 @@ def _padded_params(
     mean: np.ndarray,
     std: np.ndarray,
     k_max: int,
+    basis: np.ndarray | None = None,
 ) -> RBFParams:
     """``RBFParams`` padded on the host (numpy) to ``k_max`` slots.
 
@@ -232,7 +233,8 @@ def _padded_params(
         weights=padded(np.zeros(k)),
         bias=_device(np.float64(0.0)),
         mask=padded(np.ones(k)),
-        standardiser=Standardiser(mean=_device(mean), std=_device(std)),
+        standardiser=Standardiser(mean=_device(mean), std=_device(std),
+                                  basis=None if basis is None else _device(basis)),
     )
 
 
@@ -305,7 +307,10 @@ def init_rbf_info(
     x = check_states(states)
     k, k_max = _check_rbf_args(x, k, k_max, intrinsic_dim, coverage)
     mean, std = _standardiser_arrays(x, standardiser)
+    basis = None if standardiser is None else standardiser.basis
     z = (x - mean) / std
+    if basis is not None:
+        z = z @ np.asarray(basis, np.float64)
 
     centres, labels = kmeans_fit(z, k, seed, n_init=n_init)
     h = median_heuristic(z, seed=seed)
@@ -327,7 +332,7 @@ def init_rbf_info(
     )
     shape_scale = diag.mean(axis=1) if shape_d else 0.0
     return RBFInit(
-        params=_padded_params(centres, log_w, log_chol, mean, std, k_max),
+        params=_padded_params(centres, log_w, log_chol, mean, std, k_max, basis),
         labels=labels,
         intrinsic_dim=None if dim_used is None else int(dim_used),
         intrinsic_dim_source=dim_source,

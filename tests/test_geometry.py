@@ -2,21 +2,27 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.stats import ks_2samp
 
 import envs
+from jaxirl import geometry
 from jaxirl.errors import UserError
+from jaxirl.features import fit_standardiser
 from jaxirl.geometry import (
     DROPPED_STD,
     GEOMETRIES,
     RELEVANCE_FLOOR,
     as_drawn,
+    contrasted,
     expert_standardiser,
     ks_statistics,
     relevance,
     relevance_standardiser,
+    uncontrolled,
 )
 from jaxirl.run_config import RunConfig
 
@@ -141,3 +147,68 @@ def test_as_drawn_counts_a_coordinate_fixed_within_an_episode_once_an_episode() 
     assert not as_drawn(np.repeat(rng.uniform(0, 1, (20, 40)), 50, axis=0), start).any()
     moving = rng.uniform(-1, 1, (1000, 40))  # drawn afresh every step: as drawn too
     assert as_drawn(moving, start).mean() > 0.95
+
+
+def _controlled_gains(name: str, fit) -> tuple[np.ndarray, np.ndarray]:
+    """How much ``fit``'s basis scales the displacement of each physical coordinate of
+    the drawn task ``name`` in the reward's units: ``(controlled [c], distractors
+    [u])``."""
+    from envs.random_tasks import draw
+
+    task = draw(int(name.split("/")[1]))
+    move = task.rotation / np.asarray(fit.std)[:, None]  # physical j -> z, column j
+    gain = (np.linalg.norm(move.T @ np.asarray(fit.basis), axis=1)
+            / np.linalg.norm(move.T, axis=1))
+    return gain[: task.physical - task.distractors], gain[task.physical - task.distractors:]
+
+
+@pytest.mark.parametrize("name", ["random/149", "random/12"])
+def test_what_no_action_moves_is_found_and_shrunk(name: str) -> None:
+    """random/149 (one controlled double integrator, five moving distractors, all of it
+    seen through a random rotation) and random/12 (three controlled pendulums, six
+    distractors, unrotated): the functionals no action changes are exactly the
+    distractors' (they annihilate every controlled coordinate's displacement), and the
+    contrasted units shrink every distractor to a fifth of its length or less while
+    leaving every controlled coordinate as it was."""
+    from envs.random_tasks import draw
+
+    spec, task = envs.get_spec(name), draw(int(name.split("/")[1]))
+    diff = geometry._differences(spec)
+    w = uncontrolled(diff)
+    assert w.shape[1] == task.distractors
+    ctrl = task.rotation[:, : task.physical - task.distractors]
+    np.testing.assert_allclose(w.T @ ctrl, 0.0, atol=1e-4)
+    start = envs.start_obs(spec)
+    fit = fit_standardiser(start)
+    out = contrasted(fit, diff, start)
+    kept, shrunk = _controlled_gains(name, out)
+    np.testing.assert_allclose(kept, 1.0, atol=1e-6)
+    assert shrunk.max() <= 0.2
+
+
+def test_every_direction_moved_leaves_the_expert_units_as_they_were() -> None:
+    """CartPole-v1: every coordinate moves with the action, so the contrasted units are
+    the expert geometry's own (no basis; the same files as without the rule), and
+    ``--no-contrast`` gives them too on a task with distractors."""
+    rng = np.random.default_rng(0)
+    cfg = RunConfig(env="CartPole-v1").resolved()
+    obs = envs.start_obs(cfg.spec)[:300] + rng.normal(0, 0.01, (300, 4))
+    assert GEOMETRIES["expert"].units(cfg, obs).basis is None
+    on = RunConfig(env="random/149", demonstrator="scripted").resolved()
+    off = dataclasses.replace(on, contrast=False)
+    x = envs.start_obs(on.spec)[:300]
+    assert GEOMETRIES["expert"].units(on, x).basis is not None
+    assert GEOMETRIES["expert"].units(off, x).basis is None
+
+
+def test_uncontrolled_needs_exact_zeros() -> None:
+    """A direction an action moves by little is still moved, whatever the units: only
+    singular values under ``CONTROL_TOL`` of the largest count as none."""
+    rng = np.random.default_rng(2)
+    diff = rng.normal(size=(200, 3)) * np.array([1.0, 1e-3, 0.0])
+    w = uncontrolled(diff)
+    assert w.shape == (3, 1)
+    np.testing.assert_allclose(np.abs(w[:, 0]), [0.0, 0.0, 1.0], atol=1e-9)
+    assert uncontrolled(diff * np.array([1e6, 1e-6, 1.0])).shape == (3, 1)  # units
+    assert uncontrolled(np.zeros((0, 3))).shape == (3, 0)
+    assert uncontrolled(np.zeros((5, 3))).shape == (3, 3)

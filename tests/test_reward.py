@@ -328,3 +328,36 @@ def test_linen_module_inside_bigger_model() -> None:
         rtol=1e-5,
         atol=1e-6,
     )
+
+
+@pytest.mark.parametrize("maker", [make_rbf, make_poly], ids=["rbf", "poly"])
+def test_a_basis_is_applied_saved_and_loaded(maker, tmp_path) -> None:
+    """A standardiser with a basis (``jaxirl.geometry``'s contrast) maps
+    ``((x - mean) / std) @ basis``; gradients in the states match finite differences
+    through it; the saved reward restores it (and one without a basis saves as
+    before: no ``basis`` in its meta); the linen module carries it as a constant."""
+    from jaxirl import checkpoint
+    from jaxirl.features import standardise
+
+    p = maker(seed=3)
+    basis = jnp.asarray(np.random.default_rng(4).normal(size=(D, D)))
+    q = p._replace(standardiser=p.standardiser._replace(basis=basis))
+    s = _states(3)
+    z = (s - p.standardiser.mean) / p.standardiser.std
+    np.testing.assert_allclose(standardise(q.standardiser, s), z @ basis, rtol=1e-6)
+    assert not np.allclose(reward(q, s), reward(p, s))
+    check_grads(lambda x: reward(q, x), (s,), order=1, modes=["rev"], atol=5e-2,
+                rtol=5e-2)
+    (tmp_path / "b").mkdir()
+    (tmp_path / "p").mkdir()
+    checkpoint.save_reward(tmp_path / "b", q)
+    np.testing.assert_allclose(checkpoint.load_reward(tmp_path / "b")(s), reward(q, s),
+                               rtol=1e-5)
+    checkpoint.save_reward(tmp_path / "p", p)
+    assert "basis" not in (tmp_path / "p" / "reward.json").read_text()
+    np.testing.assert_allclose(checkpoint.load_reward(tmp_path / "p")(s), reward(p, s),
+                               rtol=1e-5)
+    if maker is make_rbf:
+        module, variables = RBFReward.from_params(q)
+        assert "basis" in variables["constants"]
+        np.testing.assert_allclose(module.apply(variables, s), reward(q, s), rtol=1e-6)

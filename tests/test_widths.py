@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -102,7 +103,7 @@ def test_fixed_is_median_heuristic_and_learned_equals_cluster() -> None:
     np.testing.assert_allclose(widths, fixed.median_width, rtol=1e-5)
     learned = init_rbf(x, 4, "learned", seed=0)
     cluster = init_rbf(x, 4, "cluster", seed=0)
-    for a, b in zip(learned, cluster):
+    for a, b in zip(jax.tree.leaves(learned), jax.tree.leaves(cluster)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
@@ -191,7 +192,7 @@ def test_padding_and_dtypes_and_determinism() -> None:
     assert float(p.bias) == 0.0
     assert info.method == "covariance" and info.widths.shape == (3,)
     q = init_rbf(x, 3, "covariance", seed=7, k_max=6)
-    for a, b in zip(p, q):
+    for a, b in zip(jax.tree.leaves(p), jax.tree.leaves(q)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert all(np.all(np.isfinite(np.asarray(v))) for v in np.asarray(p.log_chol))
 

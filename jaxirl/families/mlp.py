@@ -76,7 +76,7 @@ def init_params(key: jax.Array, standardiser: Standardiser,
                 hidden_sizes: Sequence[int] = (32, 32)) -> MLPParams:
     """A freshly initialised ``MLPParams`` for states of ``standardiser``'s size (its
     statistics stored as float32)."""
-    standardiser = Standardiser(*(jnp.asarray(x, jnp.float32) for x in standardiser))
+    standardiser = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), standardiser)
     d = int(jnp.shape(standardiser.mean)[-1])
     return MLPParams(init_mlp(key, d, hidden_sizes), standardiser)
 

@@ -12,7 +12,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxirl.families.base import RewardFamily, standardised_rows
-from jaxirl.features import Standardiser, poly_dim, poly_features
+from jaxirl.features import (Standardiser, basis_meta, poly_dim, poly_features,
+                             template_standardiser)
 
 
 class PolyParams(NamedTuple):
@@ -53,7 +54,7 @@ def _template(meta: dict) -> PolyParams:
     return PolyParams(
         weights=jnp.zeros((poly_dim(d),), f32),
         bias=jnp.zeros((), f32),
-        standardiser=Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32)),
+        standardiser=template_standardiser(meta, d),
     )
 
 
@@ -62,12 +63,13 @@ POLY = RewardFamily(
     params_type=PolyParams,
     reward=reward,
     features=features,
-    labels=lambda p: PolyParams("weights", "weights", Standardiser("frozen", "frozen")),
+    labels=lambda p: PolyParams("weights", "weights", jax.tree.map(lambda _: "frozen", p.standardiser)),
     mask_grads=lambda grads, hp: grads._replace(bias=grads.bias * hp.absorbing),
     penalties=lambda p, init, hp: (hp.l2 * jnp.sum(p.weights**2),),
     project=lambda p, init, hp: p,
     report=lambda p: {},
-    meta=lambda p: {"state_dim": int(jnp.shape(p.standardiser.mean)[-1])},
+    meta=lambda p: {"state_dim": int(jnp.shape(p.standardiser.mean)[-1]),
+                    **basis_meta(p.standardiser)},
     template=_template,
     offset=lambda p: p.bias,
 )

@@ -17,7 +17,8 @@ import jax.numpy as jnp
 
 from jaxirl.checks import is_int
 from jaxirl.families.base import RewardFamily, standardised_rows
-from jaxirl.features import LOG_SCALE_MAX, LOG_SCALE_MIN, Standardiser, rbf_features
+from jaxirl.features import (LOG_SCALE_MAX, LOG_SCALE_MIN, Standardiser, basis_meta,
+                             rbf_features, template_standardiser)
 
 
 class RBFParams(NamedTuple):
@@ -131,7 +132,7 @@ def _labels(params: RBFParams) -> RBFParams:
         weights="weights",
         bias="weights",
         mask="frozen",
-        standardiser=Standardiser("frozen", "frozen"),
+        standardiser=jax.tree.map(lambda _: "frozen", params.standardiser),
     )
 
 
@@ -161,7 +162,8 @@ def _project(params: RBFParams, init: RBFParams, hp) -> RBFParams:
 def _meta(params: RBFParams) -> dict:
     k_max, d = jnp.shape(params.centres)
     return {"state_dim": int(d), "k_max": int(k_max),
-            "covariance": int(jnp.shape(params.log_chol)[-1] > 0)}
+            "covariance": int(jnp.shape(params.log_chol)[-1] > 0),
+            **basis_meta(params.standardiser)}
 
 
 def _template(meta: dict) -> RBFParams:
@@ -174,7 +176,7 @@ def _template(meta: dict) -> RBFParams:
         weights=jnp.zeros((k,), f32),
         bias=jnp.zeros((), f32),
         mask=jnp.zeros((k,), f32),
-        standardiser=Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32)),
+        standardiser=template_standardiser(meta, d),
     )
 
 
