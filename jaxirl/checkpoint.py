@@ -19,7 +19,29 @@ from flax import serialization
 
 from jaxirl.errors import UserError
 from jaxirl.families import family_of, get_family
+from jaxirl.features import Standardiser
 from jaxirl.reward import reward
+
+
+def _child(tree, key: str):
+    """``tree``'s child under a state dict's ``key`` (None where it has none)."""
+    if isinstance(tree, dict):
+        return tree.get(key)
+    if isinstance(tree, (list, tuple)) and not hasattr(tree, "_fields"):
+        return tree[int(key)] if key.isdigit() and int(key) < len(tree) else None
+    return getattr(tree, key, None)
+
+
+def _basis_keys(tree, state, saving: bool):
+    """``state`` (a state dict of ``tree``) with every ``Standardiser`` that has no basis
+    saved without the key (``saving``) or restored with it: files of a reward or run
+    without a basis keep the bytes they had before ``Standardiser.basis`` existed."""
+    if not isinstance(state, dict):
+        return state
+    if isinstance(tree, Standardiser) and tree.basis is None:
+        state = ({k: v for k, v in state.items() if k != "basis"} if saving
+                 else {**state, "basis": None})
+    return {k: _basis_keys(_child(tree, k), v, saving) for k, v in state.items()}
 
 
 class CheckpointError(UserError):
@@ -81,16 +103,29 @@ def to_host(tree):
     )
 
 
+def state_dict(tree) -> dict:
+    """flax's state dict of ``tree``, a ``Standardiser`` without a basis as before it
+    had one (``_basis_keys``)."""
+    return _basis_keys(tree, serialization.to_state_dict(tree), saving=True)
+
+
+def from_state(template, state: dict):
+    """flax's ``from_state_dict`` of a ``state_dict``: ``template``'s pytree."""
+    return serialization.from_state_dict(
+        template, _basis_keys(template, state, saving=False))
+
+
 def to_bytes(tree) -> bytes:
     """msgpack bytes of a pytree of arrays (keys as key data)."""
-    return serialization.to_bytes(to_host(jax.device_get(tree)))
+    return serialization.msgpack_serialize(state_dict(to_host(jax.device_get(tree))),
+                                           in_place=True)
 
 
 def from_bytes(template, data: bytes, what: str = "checkpoint"):
     """Restores a pytree shaped like ``template``; checks every leaf's shape and dtype."""
     host_template = to_host(template)
     try:
-        restored = serialization.from_bytes(host_template, data)
+        restored = from_state(host_template, serialization.msgpack_restore(data))
     except Exception as e:  # msgpack/structure errors
         raise CheckpointError(f"{what} does not match the expected structure: {e}") from e
     flat_t, treedef = jax.tree.flatten(template)

@@ -57,7 +57,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       help="--geometry expert: shrink the directions along which the expert's states "
       "are distributed as a random policy's (moving distractors, targets drawn at "
       "reset: what no policy moves) to a twentieth, so the kernels ignore them "
-      "(see jaxirl.geometry) (default: %(default)s)")
+      "(see jaxirl.geometry); on by default")
     a("--action-cost", action="store_true",
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "

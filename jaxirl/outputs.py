@@ -27,11 +27,11 @@ from typing import Any
 
 import jax
 import numpy as np
-from flax import serialization, traverse_util
+from flax import traverse_util
 
 import envs
 from jaxirl import plots
-from jaxirl.checkpoint import atomic_write_bytes, atomic_write_json
+from jaxirl.checkpoint import atomic_write_bytes, atomic_write_json, from_state, state_dict
 from jaxirl.reward import on_states, reward
 
 METRICS = "metrics.jsonl"
@@ -43,14 +43,14 @@ def metrics_row(epoch: int, metrics: dict) -> dict:
     out: dict[str, Any] = {"epoch": int(epoch)}
     for k, v in metrics.items():
         if k == "reward_params":
-            v = serialization.to_state_dict(v)
+            v = state_dict(v)
         out[k] = jax.tree.map(lambda x: np.asarray(x).tolist(), v)
     return out
 
 
 def row_reward_params(row: dict, template):
     """The reward parameters of a metrics row, restored into ``template``'s pytree."""
-    restored = serialization.from_state_dict(template, row["reward_params"])
+    restored = from_state(template, row["reward_params"])
     # reshaped: JSON drops the trailing axes of an empty array (``log_chol [K, 0, 0]``)
     return jax.tree.map(lambda t, x: np.asarray(x, t.dtype).reshape(np.shape(t)),
                         template, restored)
@@ -345,7 +345,7 @@ def flat_metrics(metrics: dict) -> dict[str, np.ndarray]:
     """A metrics pytree as flat ``name -> array`` (``reward_params/weights``, ...)."""
     tree = dict(metrics)
     if "reward_params" in tree:
-        tree["reward_params"] = serialization.to_state_dict(tree["reward_params"])
+        tree["reward_params"] = state_dict(tree["reward_params"])
     flat = traverse_util.flatten_dict(tree, sep="/")
     return {k: np.asarray(v) for k, v in flat.items()}
 

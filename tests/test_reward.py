@@ -361,3 +361,23 @@ def test_a_basis_is_applied_saved_and_loaded(maker, tmp_path) -> None:
         module, variables = RBFReward.from_params(q)
         assert "basis" in variables["constants"]
         np.testing.assert_allclose(module.apply(variables, s), reward(q, s), rtol=1e-6)
+
+
+def test_a_reward_saved_before_the_basis_loads_and_saves_the_same_bytes(tmp_path) -> None:
+    """A reward file written before ``Standardiser.basis`` existed (a standardiser of
+    two fields) restores, and saving the restored reward writes the same bytes."""
+    from flax import serialization
+
+    from jaxirl import checkpoint
+
+    p = make_rbf(seed=5)
+    state = {f: np.asarray(getattr(p, f)) for f in p._fields if f != "standardiser"}
+    state["standardiser"] = {"mean": np.asarray(p.standardiser.mean),
+                             "std": np.asarray(p.standardiser.std)}
+    old = serialization.msgpack_serialize(state, in_place=True)
+    checkpoint.save_reward(tmp_path, p)  # the meta; then the old layout's bytes
+    (tmp_path / checkpoint.REWARD_FILE).write_bytes(old)
+    back = checkpoint.load_reward_params(tmp_path)
+    assert back.standardiser.basis is None
+    np.testing.assert_allclose(reward(back, _states(5)), reward(p, _states(5)), rtol=1e-6)
+    assert checkpoint.to_bytes(back) == old
