@@ -56,6 +56,8 @@ import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 import envs
@@ -64,11 +66,11 @@ from jaxirl.features import STD_FLOOR, Standardiser, fit_standardiser
 from jaxirl.widths import floored_standardiser
 
 RELEVANCE_FLOOR = 0.05
-CONTRAST_ENVS = 32
-CONTRAST_WARMUP = 50
+CONTRAST_ENVS = 32  # pairs of copies ``action_differences`` steps
+CONTRAST_WARMUP = 50  # steps of random play before they part (at most half an episode)
+CONTRAST_LOOKAHEAD = 16  # steps after (at least the observation's size plus one)
+CONTROL_TOL = 1e-5  # rounding through a rotation: 5e-7; CartPole-v1's least moved: 6e-4
 CONTRAST_RIDGE = 1e-6
-CONTROL_TOL = 1e-5
-CONTRAST_LOOKAHEAD = 16
 DROPPED_STD = 1e6
 AS_DRAWN_ALPHA = 1e-3
 
@@ -140,8 +142,6 @@ def action_differences(spec, lookahead: int, envs_n: int = CONTRAST_ENVS,
     and both then take the same random actions for up to ``lookahead`` steps (while
     neither episode has ended). A coordinate no action moves is exactly equal in both
     copies: the environments are deterministic given their state."""
-    import jax
-
     rng = np.random.default_rng(seed)
     warm = max(1, min(int(spec.time_limit) // 2, CONTRAST_WARMUP))
 
@@ -164,7 +164,7 @@ def action_differences(spec, lookahead: int, envs_n: int = CONTRAST_ENVS,
             live = live * (1.0 - st.done)
             return (env.step(st, a), live), (obs, live)
 
-        return jax.lax.scan(follow, (nxt, jax.numpy.ones_like(nxt.done)), common)[1]
+        return jax.lax.scan(follow, (nxt, jnp.ones_like(nxt.done)), common)[1]
 
     @jax.jit
     def run(key):
