@@ -78,6 +78,7 @@ from jaxirl.features import (
     Standardiser,
     fit_standardiser,
     poly_dim,
+    standardise,
 )
 from jaxirl.reward import PolyParams, RBFParams
 from jaxirl.width_rules import (
@@ -210,10 +211,8 @@ def _padded_params(
     centres: np.ndarray,
     log_w: np.ndarray,
     log_chol: np.ndarray,
-    mean: np.ndarray,
-    std: np.ndarray,
+    units: Standardiser,
     k_max: int,
-    basis: np.ndarray | None = None,
 ) -> RBFParams:
     """``RBFParams`` padded on the host (numpy) to ``k_max`` slots.
 
@@ -233,8 +232,7 @@ def _padded_params(
         weights=padded(np.zeros(k)),
         bias=_device(np.float64(0.0)),
         mask=padded(np.ones(k)),
-        standardiser=Standardiser(mean=_device(mean), std=_device(std),
-                                  basis=None if basis is None else _device(basis)),
+        standardiser=jax.tree.map(_device, units),
     )
 
 
@@ -306,11 +304,9 @@ def init_rbf_info(
     _check_method(width_method)
     x = check_states(states)
     k, k_max = _check_rbf_args(x, k, k_max, intrinsic_dim, coverage)
-    mean, std = _standardiser_arrays(x, standardiser)
-    basis = None if standardiser is None else standardiser.basis
-    z = (x - mean) / std
-    if basis is not None:
-        z = z @ np.asarray(basis, np.float64)
+    units = Standardiser(*_standardiser_arrays(x, standardiser),
+                         getattr(standardiser, "basis", None))
+    z = np.asarray(standardise(units, x))
 
     centres, labels = kmeans_fit(z, k, seed, n_init=n_init)
     h = median_heuristic(z, seed=seed)
@@ -332,7 +328,7 @@ def init_rbf_info(
     )
     shape_scale = diag.mean(axis=1) if shape_d else 0.0
     return RBFInit(
-        params=_padded_params(centres, log_w, log_chol, mean, std, k_max, basis),
+        params=_padded_params(centres, log_w, log_chol, units, k_max),
         labels=labels,
         intrinsic_dim=None if dim_used is None else int(dim_used),
         intrinsic_dim_source=dim_source,
