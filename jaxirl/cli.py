@@ -54,10 +54,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       "starts, coordinates the expert leaves as they were drawn all but ignored, "
       "--scale-floor unused (see jaxirl.geometry)")
     a("--contrast", action=argparse.BooleanOptionalAction, default=True,
-      help="--geometry expert: shrink the directions along which the expert's states "
-      "are distributed as a random policy's (moving distractors, targets drawn at "
-      "reset: what no policy moves) to a twentieth, so the kernels ignore them "
-      "(see jaxirl.geometry); on by default")
+      help="--geometry expert: shrink what no action moves and the expert does not "
+      "follow (moving distractors; not a target the expert goes to) to a twentieth, "
+      "so the kernels ignore it (see jaxirl.geometry); on by default")
     a("--action-cost", action="store_true",
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "

@@ -20,9 +20,10 @@ What no action moves (``contrast``, on by default; ``--no-contrast``): from the 
 states of random play, two copies of the environment take two random actions and then
 the same ones (``action_differences``); the functionals of the observation on which
 the copies never differ (``uncontrolled``: a moving distractor, a target drawn at
-reset, a constant, through any rotation of the observation) are read by no policy,
-so the reward's kernels stretch along them to ``1 / RELEVANCE_FLOOR`` of their length
-(``contrasted``) and measure every other direction as before. Otherwise a kernel
+reset, a constant, through any rotation of the observation) are read by no policy;
+those the expert does not follow either (``unused``: not a target it goes to) stretch
+the reward's kernels to ``1 / RELEVANCE_FLOOR`` of their length (``contrasted``), and
+every other direction is measured as before. Otherwise a kernel
 on 20 distractors and 4 controlled coordinates varies more with the distractors than
 with the goal, and a fresh learner finds no slope toward it. An environment whose
 every direction an action moves gets the units above unchanged (no ``basis``: the
@@ -71,6 +72,8 @@ CONTRAST_WARMUP = 50  # steps of random play before they part (at most half an e
 CONTRAST_LOOKAHEAD = 16  # steps after (at least the observation's size plus one)
 CONTROL_TOL = 1e-5  # rounding through a rotation: 5e-7; CartPole-v1's least moved: 6e-4
 CONTRAST_RIDGE = 1e-6
+CONTRAST_STARTS = 65536
+READ_SHIFTS = 20  # the chance correlations ``unused`` compares with
 DROPPED_STD = 1e6
 AS_DRAWN_ALPHA = 1e-3
 
@@ -120,7 +123,8 @@ def relevance_standardiser(expert: np.ndarray, start: np.ndarray) -> Standardise
     return fit._replace(std=std)
 
 
-def expert_units(cfg, expert_obs: np.ndarray) -> Standardiser | None:
+def expert_units(cfg, expert_obs: np.ndarray,
+                 episode: int | None = None) -> Standardiser | None:
     """The ``expert`` geometry: the expert's std, each at least ``cfg.scale_floor``
     times the spread of the environment's start states, except where the expert
     leaves a coordinate as drawn, and the directions no policy moves all but ignored
@@ -131,7 +135,11 @@ def expert_units(cfg, expert_obs: np.ndarray) -> Standardiser | None:
     fit = expert_standardiser(expert_obs, _start_obs(cfg.spec), cfg.scale_floor)
     if not cfg.contrast:
         return fit
-    return contrasted(fit, _differences(cfg.spec), _start_obs(cfg.spec))
+    diff = _differences(cfg.spec)
+    if uncontrolled(diff).shape[1] == 0:  # every direction moves: no starts to draw
+        return fit
+    return contrasted(fit, diff, _contrast_starts(cfg.spec), expert_obs,
+                      int(episode or cfg.expert_steps))
 
 
 def action_differences(spec, lookahead: int, envs_n: int = CONTRAST_ENVS,
@@ -192,17 +200,80 @@ def uncontrolled(differences: np.ndarray, tol: float = CONTROL_TOL) -> np.ndarra
     return vt[rank:].T / unit[:, None]
 
 
-def contrasted(fit: Standardiser, differences: np.ndarray,
-               states: np.ndarray) -> Standardiser:
-    """``fit`` with what no action moves shrunk to ``RELEVANCE_FLOOR`` of its length.
+def _whitener(cov: np.ndarray) -> np.ndarray:
+    """``[n, m]``: ``x @ it`` has identity covariance on ``cov``'s support."""
+    vals, vecs = np.linalg.eigh(cov)
+    keep = vals > 1e-9 * max(vals.max(initial=0.0), STD_FLOOR)
+    return vecs[:, keep] / np.sqrt(vals[keep])
 
-    ``W`` (``uncontrolled``) reads the coordinates no action moves; they vary as the
+
+def _span(m: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Orthonormal columns spanning the columns of ``m``."""
+    q, sv, _ = np.linalg.svd(m, full_matrices=False)
+    return q[:, sv > tol * max(sv.max(initial=0.0), STD_FLOOR)]
+
+
+def _correlations(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical correlations of ``a [n, p]`` and ``b [n, q]``, descending and padded
+    with zeros to ``a``'s every canonical direction (columns, in ``a``'s coordinates,
+    uncorrelated with each other over ``a``)."""
+    a, b = a - a.mean(0), b - b.mean(0)
+    wa, wb = _whitener(a.T @ a / len(a)), _whitener(b.T @ b / len(b))
+    left, rho, _ = np.linalg.svd(wa.T @ (a.T @ b / len(a)) @ wb, full_matrices=True)
+    return np.pad(rho, (0, left.shape[1] - len(rho))), wa @ left
+
+
+def unused(w: np.ndarray, start_cov: np.ndarray, expert_z: np.ndarray,
+           episode: int) -> np.ndarray:
+    """The functionals of ``w [d, u]`` (no action changes them) that the expert's
+    behaviour does not read: ``w`` itself, or where it reads some of them (a target it
+    goes to), the others, ``[d, u']``; none where the expert's states ``[N, d]`` (in
+    the order of their episodes, about ``episode`` steps each) are one episode.
+
+    In the directions the states span, the canonical correlations between what ``w``
+    reads and what the actions move (the reads blind to where ``w``'s coordinates vary
+    at reset, ``start_cov @ w``) over the expert's states: a direction is read where
+    its correlation is above every correlation of the same reads paired with the
+    actions' part of other episodes (the expert's states shifted by whole episodes,
+    up to ``READ_SHIFTS`` of them): a point going to its target correlates with it
+    in every coordinate (about 0.9), distractors the expert ignores only by chance
+    and through time, which the shifted pairs share."""
+    n = len(expert_z)
+    shifts = min(READ_SHIFTS, n // max(episode, 1) - 1)
+    if shifts < 1:
+        return w[:, :0]
+    z = expert_z - expert_z.mean(0)
+    vals, vecs = np.linalg.eigh(start_cov + z.T @ z / n)
+    r = vecs[:, vals > 1e-9 * vals.max()]  # the states' support
+    wr = _span(r.T @ w)
+    c = np.linalg.svd(r.T @ start_cov @ r @ wr, full_matrices=True)[0][:, wr.shape[1]:]
+    if c.shape[1] == 0:
+        return w
+    a, b = z @ r @ wr, z @ r @ c
+    rho, directions = _correlations(a, b)
+    chance = max(_correlations(np.roll(a, k * episode, axis=0), b)[0][0]
+                 for k in range(1, shifts + 1))
+    read = rho > chance
+    if not read.any():
+        return w
+    # the rest: uncorrelated with those read over the (many, independent) start states
+    cross = directions[:, read].T @ (wr.T @ r.T @ start_cov @ r @ wr)
+    return r @ wr @ np.linalg.svd(cross, full_matrices=True)[2][int(read.sum()):].T
+
+
+def contrasted(fit: Standardiser, differences: np.ndarray, states: np.ndarray,
+               expert: np.ndarray, episode: int) -> Standardiser:
+    """``fit`` with what no action moves, and the expert does not read, shrunk to
+    ``RELEVANCE_FLOOR`` of its length.
+
+    ``W`` (``uncontrolled``, less what the expert's states ``[N, d]``, episodes of
+    about ``episode`` steps, read: ``unused``) reads the coordinates no action moves; they vary as the
     environment's start states ``[S, d]`` show, along ``U = S W`` (``S`` their
     covariance in ``fit``'s units: where the reset draws what no action moves apart
     from the rest, that is where it moves, and nowhere else).
     ``basis = (I - (1 - floor) P)^T`` with ``P = U (W^T U)^-1 W^T`` the projection
     onto ``U`` along every direction an action moves, so the kernels stretch along
-    ``U`` and measure the rest as before. ``fit`` itself where every direction moves.
+    ``U`` and measure the rest as before. ``fit`` itself where there is none.
     """
     mean, std = np.asarray(fit.mean, np.float64), np.asarray(fit.std, np.float64)
     w = uncontrolled(differences) * std[:, None]  # functionals of z = (x - mean) / std
@@ -210,7 +281,11 @@ def contrasted(fit: Standardiser, differences: np.ndarray,
         return fit
     z = (states - mean) / std
     z = z - z.mean(0)
-    u = (z.T @ z / len(z)) @ w
+    cov = z.T @ z / len(z)
+    w = unused(w, cov, (np.asarray(expert, np.float64) - mean) / std, episode)
+    if w.shape[1] == 0:
+        return fit
+    u = cov @ w
     inner = w.T @ u + CONTRAST_RIDGE * np.eye(w.shape[1])
     proj = u @ np.linalg.solve(inner, w.T)
     return fit._replace(basis=(np.eye(len(std)) - (1.0 - RELEVANCE_FLOOR) * proj).T)
@@ -235,7 +310,8 @@ def _checked_start(start: np.ndarray, d: int) -> np.ndarray:
     return y
 
 
-def relevance_units(cfg, expert_obs: np.ndarray) -> Standardiser:
+def relevance_units(cfg, expert_obs: np.ndarray, episode: int | None = None
+                    ) -> Standardiser:
     """The ``relevance`` geometry against the environment's start states (the 1024
     the scale floor reads, so reset once)."""
     return relevance_standardiser(expert_obs, _start_obs(cfg.spec))
@@ -244,6 +320,13 @@ def relevance_units(cfg, expert_obs: np.ndarray) -> Standardiser:
 @functools.lru_cache(maxsize=8)
 def _start_obs(spec) -> np.ndarray:
     return envs.start_obs(spec)
+
+
+@functools.lru_cache(maxsize=8)
+def _contrast_starts(spec) -> np.ndarray:
+    """``CONTRAST_STARTS`` start states: where the reset draws what no action moves
+    apart from the rest (``contrasted``), with little sampling error between them."""
+    return envs.start_obs(spec, CONTRAST_STARTS, seed=1)
 
 
 @functools.lru_cache(maxsize=8)
@@ -256,8 +339,8 @@ class Geometry(NamedTuple):
     """A geometry as a value.
 
     Attributes:
-      units: ``(cfg, expert_obs [N, d]) -> Standardiser | None`` (None: the expert's
-        own).
+      units: ``(cfg, expert_obs [N, d], episode) -> Standardiser | None`` (None: the
+        expert's own; ``episode``: the states' mean episode length, or None).
       bandit_in_units: whether the bandit's KMeans and silhouette run in these units
         (else in the expert's own, as the report's: its K then separates whatever
         spreads the expert's states, distractors included).

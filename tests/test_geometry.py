@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.stats import ks_2samp
@@ -19,6 +21,7 @@ from jaxirl.geometry import (
     as_drawn,
     contrasted,
     expert_standardiser,
+    unused,
     ks_statistics,
     relevance,
     relevance_standardiser,
@@ -162,6 +165,22 @@ def _controlled_gains(name: str, fit) -> tuple[np.ndarray, np.ndarray]:
     return gain[: task.physical - task.distractors], gain[task.physical - task.distractors:]
 
 
+def _expert_states(name: str, episodes: int = 40) -> np.ndarray:
+    """The scripted demonstrator's states of ``name``, ``episodes`` whole episodes in
+    their order."""
+    from envs.random_tasks import draw
+
+    spec, task = envs.get_spec(name), draw(int(name.split("/")[1]))
+    env, policy = spec.make(), spec.scripted_policy
+    step = jax.jit(jax.vmap(env.step))
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(3), episodes))
+    out = []
+    for _ in range(task.horizon):
+        out.append(np.asarray(state.obs))
+        state = step(state, jnp.asarray(policy(np.asarray(state.obs))))
+    return np.stack(out, 1).reshape(-1, spec.observation_size)  # episode by episode
+
+
 @pytest.mark.parametrize("name", ["random/149", "random/12"])
 def test_what_no_action_moves_is_found_and_shrunk(name: str) -> None:
     """random/149 (one controlled double integrator, five moving distractors, all of it
@@ -178,9 +197,9 @@ def test_what_no_action_moves_is_found_and_shrunk(name: str) -> None:
     assert w.shape[1] == task.distractors
     ctrl = task.rotation[:, : task.physical - task.distractors]
     np.testing.assert_allclose(w.T @ ctrl, 0.0, atol=1e-4)
-    start = envs.start_obs(spec)
+    start = envs.start_obs(spec, 16384, seed=1)
     fit = fit_standardiser(start)
-    out = contrasted(fit, diff, start)
+    out = contrasted(fit, diff, start, _expert_states(name), task.horizon)
     kept, shrunk = _controlled_gains(name, out)
     np.testing.assert_allclose(kept, 1.0, atol=1e-6)
     assert shrunk.max() <= 0.2
@@ -196,7 +215,7 @@ def test_every_direction_moved_leaves_the_expert_units_as_they_were() -> None:
     assert GEOMETRIES["expert"].units(cfg, obs).basis is None
     on = RunConfig(env="random/149", demonstrator="scripted").resolved()
     off = dataclasses.replace(on, contrast=False)
-    x = envs.start_obs(on.spec)[:300]
+    x = _expert_states("random/149")
     assert GEOMETRIES["expert"].units(on, x).basis is not None
     assert GEOMETRIES["expert"].units(off, x).basis is None
 
@@ -212,3 +231,42 @@ def test_uncontrolled_needs_exact_zeros() -> None:
     assert uncontrolled(diff * np.array([1e6, 1e-6, 1.0])).shape == (3, 1)  # units
     assert uncontrolled(np.zeros((0, 3))).shape == (3, 0)
     assert uncontrolled(np.zeros((5, 3))).shape == (3, 3)
+
+
+def _goal_states(rng, episodes: int, steps: int, n: int, distractors: int):
+    """A point going to a target drawn at reset at speed 0.1, then holding it, beside
+    ``distractors`` coordinates drawn at reset and left alone: observations ``[p, g,
+    x]`` in the order of their episodes, and the start states."""
+    out = []
+    for _ in range(episodes):
+        p, g = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+        x = rng.uniform(-1, 1, distractors)
+        for _ in range(steps):
+            out.append(np.concatenate([p, g, x]))
+            step = g - p
+            p = p + step * min(1.0, 0.1 / max(np.linalg.norm(step), 1e-9))
+    start = rng.uniform(-1, 1, (16384, 2 * n + distractors))
+    return np.asarray(out), start
+
+
+def test_a_target_the_expert_goes_to_is_read_and_a_distractor_is_not() -> None:
+    """Neither the target ``g`` nor the distractors move with the action; the expert's
+    point follows ``g``, so the rule keeps ``g`` (the reward must see ``p - g``) and
+    sets aside only the distractors: the functionals it returns read the distractors
+    and next to nothing of ``g``. Without distractors it returns none; with states of a single
+    episode (no chance correlations to compare with) none either."""
+    rng = np.random.default_rng(0)
+    n, u, steps = 3, 4, 50
+    expert, start = _goal_states(rng, 60, steps, n, u)
+    d = 2 * n + u
+    w = np.eye(d)[:, n:]  # what no action moves: g and the distractors
+    cov = np.cov(start.T, bias=True)
+    kept = unused(w, cov, expert, steps)
+    assert kept.shape[1] == u
+    share = np.linalg.norm(kept[: 2 * n], axis=0) / np.linalg.norm(kept, axis=0)
+    assert share.max() < 0.15  # next to nothing of p and g (60 draws of g: noise)
+    assert np.linalg.matrix_rank(kept[2 * n:]) == u
+    goal_only, start_g = _goal_states(rng, 60, steps, n, 0)
+    assert unused(np.eye(2 * n)[:, n:], np.cov(start_g.T, bias=True), goal_only,
+                  steps).shape[1] == 0
+    assert unused(w, cov, expert[:steps], steps).shape[1] == 0

@@ -128,7 +128,8 @@ def nearest_params(fit_obs: np.ndarray, seed: int, standardiser=None,
 def setup(cfg, data, seeds=None) -> Setup:
     """The fixed reward and a policy's step on it (frozen: the reward never moves);
     states stacked over ``seeds`` for a sweep."""
-    units = pipeline.reward_standardiser(cfg, data.fit_obs)
+    units = pipeline.reward_standardiser(cfg, data.fit_obs,
+                                         pipeline.episode_steps(cfg, data))
     params = nearest_params(data.fit_obs, cfg.seed, units)
     family, params = pipeline.reward_model(cfg, NEAREST, params, data)
     machine = pipeline.make_machine(cfg, family)

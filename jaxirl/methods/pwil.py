@@ -41,7 +41,8 @@ from jaxirl.features import Standardiser, fit_standardiser, standardise
 from jaxirl.methods.base import Method, Setup
 from jaxirl.methods.poly import check  # the counts and --action-cost, as poly's
 from jaxirl.methods.shared import initial_states
-from jaxirl.pipeline import Machine, jitted_init, reward_standardiser, shapes, static_config
+from jaxirl.pipeline import (Machine, episode_steps, jitted_init, reward_standardiser, shapes,
+                             static_config)
 from jaxirl.ppo.rollout import first_episode_weights, first_episodes_return
 
 MAX_ATOMS = 512  # expert states kept (a step sorts them); the paper's 11 Hopper
@@ -199,7 +200,7 @@ def setup(cfg, data, seeds=None) -> Setup:
     """The policy and the atoms of each seed (drawn by its key), stacked over
     ``seeds`` for a sweep."""
     machine = pwil_machine(cfg)
-    units = reward_standardiser(cfg, data.fit_obs)
+    units = reward_standardiser(cfg, data.fit_obs, episode_steps(cfg, data))
     if units is None:  # the expert's own units
         units = fit_standardiser(data.fit_obs)
     states = jnp.asarray(data.fit_obs, jnp.float32)

@@ -73,7 +73,8 @@ def setup(cfg, data, seeds=None) -> Setup:
     if seeds is not None:
         raise ValueError("rbf's sweep is K x width methods x seeds: use rbf.sweep")
     timings: dict[str, float] = {}
-    units = pipeline.reward_standardiser(cfg, data.fit_obs)
+    units = pipeline.reward_standardiser(cfg, data.fit_obs,
+                                         pipeline.episode_steps(cfg, data))
     k, k_source, silhouette = _choose_k(cfg, data.fit_obs, timings, units)
     init = widths.init_rbf_info(
         data.fit_obs, k, cfg.width_method, cfg.seed, coverage=cfg.coverage,
@@ -149,7 +150,8 @@ def sweep(scfg, data, progress: bool, t0: float, selected: bool = True) -> Sweep
     its rows, metrics, gap curves at the bandit's K and Table I's entries
     (``irl_wall_s`` from ``t0``, the sweep's start)."""
     rc = sweep_config(scfg, RBF_METHOD)
-    units = pipeline.reward_standardiser(rc, data.fit_obs)
+    units = pipeline.reward_standardiser(rc, data.fit_obs,
+                                         pipeline.episode_steps(rc, data))
     bres = bandit.select_k(data.fit_obs, scfg.ks, rc.bandit_trials, rc.seed,
                            standardiser=pipeline.bandit_standardiser(rc, units))
     sil = dict(zip([int(a) for a in bres.arms], [float(x) for x in bres.means]))

@@ -32,6 +32,7 @@ from jaxirl.pipeline.data import (
     reward_family,
     reward_model,
     reward_standardiser,
+    episode_steps,
     run_data,
 )
 from jaxirl.pipeline.loop import (
@@ -75,6 +76,7 @@ __all__ = [
     "reward_family",
     "reward_model",
     "reward_standardiser",
+    "episode_steps",
     "run_data",
     "run_epochs",
     "run_hparams",

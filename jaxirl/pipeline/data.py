@@ -86,10 +86,17 @@ def _as_jax(actions: np.ndarray) -> np.ndarray:
                           else np.float32)
 
 
-def reward_standardiser(cfg, expert_obs: np.ndarray):
-    """The RBF reward's standardiser under ``cfg.geometry`` (``jaxirl.geometry``);
-    None: the expert's own."""
-    return geometry.GEOMETRIES[cfg.geometry].units(cfg, expert_obs)
+def reward_standardiser(cfg, expert_obs: np.ndarray, episode: int | None = None):
+    """The RBF reward's standardiser under ``cfg.geometry`` (``jaxirl.geometry``) of
+    the expert's states in the order of their episodes, of about ``episode`` steps
+    (default: ``cfg.expert_steps``; ``episode_steps``); None: the expert's own."""
+    return geometry.GEOMETRIES[cfg.geometry].units(cfg, expert_obs, episode)
+
+
+def episode_steps(cfg, data: RunData) -> int:
+    """The demonstrations' mean episode length: their live fraction of the IRL
+    horizon times it."""
+    return max(1, round(float(data.expert.live) * int(cfg.expert_steps)))
 
 
 def bandit_standardiser(cfg, units):
