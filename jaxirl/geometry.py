@@ -135,11 +135,11 @@ def expert_units(cfg, expert_obs: np.ndarray,
     fit = expert_standardiser(expert_obs, _start_obs(cfg.spec), cfg.scale_floor)
     if not cfg.contrast:
         return fit
-    diff = _differences(cfg.spec)
-    if uncontrolled(diff).shape[1] == 0:  # every direction moves: no starts to draw
+    diff, episode = _differences(cfg.spec), int(episode or cfg.expert_steps)
+    if (uncontrolled(diff).shape[1] == 0  # every direction moves
+            or len(expert_obs) // max(episode, 1) <= READ_SHIFTS):  # ``unused``: none
         return fit
-    return contrasted(fit, diff, _contrast_starts(cfg.spec), expert_obs,
-                      int(episode or cfg.expert_steps))
+    return contrasted(fit, diff, _contrast_starts(cfg.spec), expert_obs, episode)
 
 
 def action_differences(spec, lookahead: int, envs_n: int = CONTRAST_ENVS,
@@ -228,19 +228,20 @@ def unused(w: np.ndarray, start_cov: np.ndarray, expert_z: np.ndarray,
     """The functionals of ``w [d, u]`` (no action changes them) that the expert's
     behaviour does not read: ``w`` itself, or where it reads some of them (a target it
     goes to), the others, ``[d, u']``; none where the expert's states ``[N, d]`` (in
-    the order of their episodes, about ``episode`` steps each) are one episode.
+    the order of their episodes, about ``episode`` steps each) are ``READ_SHIFTS``
+    episodes or fewer (brax's reacher's ten: ten targets correlate with anything by
+    chance, so no test tells a target the expert follows from a distractor).
 
     In the directions the states span, the canonical correlations between what ``w``
     reads and what the actions move (the reads blind to where ``w``'s coordinates vary
     at reset, ``start_cov @ w``) over the expert's states: a direction is read where
     its correlation is above every correlation of the same reads paired with the
     actions' part of other episodes (the expert's states shifted by whole episodes,
-    up to ``READ_SHIFTS`` of them): a point going to its target correlates with it
+    ``READ_SHIFTS`` of them): a point going to its target correlates with it
     in every coordinate (about 0.9), distractors the expert ignores only by chance
     and through time, which the shifted pairs share."""
     n = len(expert_z)
-    shifts = min(READ_SHIFTS, n // max(episode, 1) - 1)
-    if shifts < 1:
+    if n // max(episode, 1) <= READ_SHIFTS:  # too few episodes to tell chance apart
         return w[:, :0]
     z = expert_z - expert_z.mean(0)
     vals, vecs = np.linalg.eigh(start_cov + z.T @ z / n)
@@ -252,7 +253,7 @@ def unused(w: np.ndarray, start_cov: np.ndarray, expert_z: np.ndarray,
     a, b = z @ r @ wr, z @ r @ c
     rho, directions = _correlations(a, b)
     chance = max(_correlations(np.roll(a, k * episode, axis=0), b)[0][0]
-                 for k in range(1, shifts + 1))
+                 for k in range(1, READ_SHIFTS + 1))
     read = rho > chance
     if not read.any():
         return w
@@ -326,7 +327,11 @@ def _start_obs(spec) -> np.ndarray:
 def _contrast_starts(spec) -> np.ndarray:
     """``CONTRAST_STARTS`` start states: where the reset draws what no action moves
     apart from the rest (``contrasted``), with little sampling error between them."""
-    return envs.start_obs(spec, CONTRAST_STARTS, seed=1)
+    keys = jax.random.split(jax.random.key(1), CONTRAST_STARTS)  # as envs.start_obs
+    reset = jax.jit(jax.vmap(spec.make().reset))
+    chunk = CONTRAST_STARTS // 8  # a brax environment's states, 8 times fewer at once
+    return np.concatenate([np.asarray(reset(keys[i:i + chunk]).obs, np.float64)
+                           for i in range(0, CONTRAST_STARTS, chunk)])
 
 
 @functools.lru_cache(maxsize=8)

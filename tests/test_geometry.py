@@ -253,8 +253,8 @@ def test_a_target_the_expert_goes_to_is_read_and_a_distractor_is_not() -> None:
     """Neither the target ``g`` nor the distractors move with the action; the expert's
     point follows ``g``, so the rule keeps ``g`` (the reward must see ``p - g``) and
     sets aside only the distractors: the functionals it returns read the distractors
-    and next to nothing of ``g``. Without distractors it returns none; with states of a single
-    episode (no chance correlations to compare with) none either."""
+    and next to nothing of ``g``. Without distractors it returns none; with the states of
+    20 episodes or fewer (too few to tell chance apart) none either."""
     rng = np.random.default_rng(0)
     n, u, steps = 3, 4, 50
     expert, start = _goal_states(rng, 60, steps, n, u)
@@ -269,4 +269,5 @@ def test_a_target_the_expert_goes_to_is_read_and_a_distractor_is_not() -> None:
     goal_only, start_g = _goal_states(rng, 60, steps, n, 0)
     assert unused(np.eye(2 * n)[:, n:], np.cov(start_g.T, bias=True), goal_only,
                   steps).shape[1] == 0
-    assert unused(w, cov, expert[:steps], steps).shape[1] == 0
+    assert unused(w, cov, expert[: 20 * steps], steps).shape[1] == 0  # 20 episodes
+    assert unused(w, cov, expert[: 21 * steps], steps).shape[1] > 0
