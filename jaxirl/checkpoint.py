@@ -33,7 +33,7 @@ def _child(tree, key: str):
 
 
 def _basis_keys(tree, state, saving: bool):
-    """``state`` (a state dict of ``tree``) with every ``Standardiser`` that has no basis
+    """``state`` (a state dict of ``tree``) with every ``Standardiser`` without a basis
     saved without the key (``saving``) or restored with it: files of a reward or run
     without a basis keep the bytes they had before ``Standardiser.basis`` existed."""
     if not isinstance(state, dict):

@@ -268,10 +268,10 @@ def contrasted(fit: Standardiser, differences: np.ndarray, states: np.ndarray,
     ``RELEVANCE_FLOOR`` of its length.
 
     ``W`` (``uncontrolled``, less what the expert's states ``[N, d]``, episodes of
-    about ``episode`` steps, read: ``unused``) reads the coordinates no action moves; they vary as the
-    environment's start states ``[S, d]`` show, along ``U = S W`` (``S`` their
-    covariance in ``fit``'s units: where the reset draws what no action moves apart
-    from the rest, that is where it moves, and nowhere else).
+    about ``episode`` steps, read: ``unused``) reads the coordinates no action moves;
+    they vary as the environment's start states ``[S, d]`` show, along ``U = S W``
+    (``S`` their covariance in ``fit``'s units: where the reset draws what no action
+    moves apart from the rest, that is where it moves, and nowhere else).
     ``basis = (I - (1 - floor) P)^T`` with ``P = U (W^T U)^-1 W^T`` the projection
     onto ``U`` along every direction an action moves, so the kernels stretch along
     ``U`` and measure the rest as before. ``fit`` itself where there is none.

@@ -31,7 +31,8 @@ from flax import traverse_util
 
 import envs
 from jaxirl import plots
-from jaxirl.checkpoint import atomic_write_bytes, atomic_write_json, from_state, state_dict
+from jaxirl.checkpoint import (atomic_write_bytes, atomic_write_json, from_state,
+                               state_dict)
 from jaxirl.reward import on_states, reward
 
 METRICS = "metrics.jsonl"

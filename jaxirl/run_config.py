@@ -43,7 +43,7 @@ class RunConfig:
     coverage: float = 0.5
     scale_floor: float = 1.0  # the expert geometry's floor (jaxirl.geometry)
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
-    contrast: bool = True  # expert geometry: ignore what no policy moves (jaxirl.geometry)
+    contrast: bool = True  # expert geometry: set aside what no action moves (geometry)
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
     epochs: int | None = None  # the most IRL epochs (fewer on a plateau)
     fresh_epochs: int | None = None  # the most of a fresh policy's and a control's

@@ -162,7 +162,8 @@ def _controlled_gains(name: str, fit) -> tuple[np.ndarray, np.ndarray]:
     move = task.rotation / np.asarray(fit.std)[:, None]  # physical j -> z, column j
     gain = (np.linalg.norm(move.T @ np.asarray(fit.basis), axis=1)
             / np.linalg.norm(move.T, axis=1))
-    return gain[: task.physical - task.distractors], gain[task.physical - task.distractors:]
+    c = task.physical - task.distractors
+    return gain[:c], gain[c:]
 
 
 def _expert_states(name: str, episodes: int = 40) -> np.ndarray:
@@ -253,8 +254,8 @@ def test_a_target_the_expert_goes_to_is_read_and_a_distractor_is_not() -> None:
     """Neither the target ``g`` nor the distractors move with the action; the expert's
     point follows ``g``, so the rule keeps ``g`` (the reward must see ``p - g``) and
     sets aside only the distractors: the functionals it returns read the distractors
-    and next to nothing of ``g``. Without distractors it returns none; with the states of
-    20 episodes or fewer (too few to tell chance apart) none either."""
+    and next to nothing of ``g``. Without distractors it returns none; with the states
+    of 20 episodes or fewer (too few to tell chance apart) none either."""
     rng = np.random.default_rng(0)
     n, u, steps = 3, 4, 50
     expert, start = _goal_states(rng, 60, steps, n, u)

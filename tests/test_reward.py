@@ -363,7 +363,7 @@ def test_a_basis_is_applied_saved_and_loaded(maker, tmp_path) -> None:
         np.testing.assert_allclose(module.apply(variables, s), reward(q, s), rtol=1e-6)
 
 
-def test_a_reward_saved_before_the_basis_loads_and_saves_the_same_bytes(tmp_path) -> None:
+def test_a_reward_saved_before_the_basis_loads_and_saves_its_bytes(tmp_path) -> None:
     """A reward file written before ``Standardiser.basis`` existed (a standardiser of
     two fields) restores, and saving the restored reward writes the same bytes."""
     from flax import serialization
@@ -379,5 +379,6 @@ def test_a_reward_saved_before_the_basis_loads_and_saves_the_same_bytes(tmp_path
     (tmp_path / checkpoint.REWARD_FILE).write_bytes(old)
     back = checkpoint.load_reward_params(tmp_path)
     assert back.standardiser.basis is None
-    np.testing.assert_allclose(reward(back, _states(5)), reward(p, _states(5)), rtol=1e-6)
+    s = _states(5)
+    np.testing.assert_allclose(reward(back, s), reward(p, s), rtol=1e-6)
     assert checkpoint.to_bytes(back) == old

@@ -41,8 +41,8 @@ from jaxirl.features import Standardiser, fit_standardiser, standardise
 from jaxirl.methods.base import Method, Setup
 from jaxirl.methods.poly import check  # the counts and --action-cost, as poly's
 from jaxirl.methods.shared import initial_states
-from jaxirl.pipeline import (Machine, episode_steps, jitted_init, reward_standardiser, shapes,
-                             static_config)
+from jaxirl.pipeline import (Machine, episode_steps, jitted_init, reward_standardiser,
+                             shapes, static_config)
 from jaxirl.ppo.rollout import first_episode_weights, first_episodes_return
 
 MAX_ATOMS = 512  # expert states kept (a step sorts them); the paper's 11 Hopper
