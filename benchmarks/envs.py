@@ -184,6 +184,26 @@ def timed(exe, seed):
     return time.perf_counter() - t0
 
 
+def _fmt(v) -> str:
+    """Steps per second in millions (M), or thousands (k) below 100k; "—" for none."""
+    return "—" if v is None else (f"{v / 1e6:.2f}M" if v >= 1e5 else f"{v / 1e3:.0f}k")
+
+
+def _ratio(a, b) -> str:
+    return "—" if b is None else f"{a / b:.2f}"
+
+
+def _row(name, batch, sps, comp, single, vec) -> str:
+    """One environment and batch size as a markdown row."""
+    ours, gx = sps["jaxirl"], sps.get("gymnax")
+    return (
+        f"| {name} | {batch} | {_fmt(ours)} | {comp['jaxirl']:.2f} s | "
+        f"{_fmt(sps.get('bare'))} | {_ratio(ours, sps.get('bare'))} | {_fmt(gx)} | "
+        f"{_ratio(ours, gx)} | {_fmt(single)} | "
+        f"{ours / single:.0f} | {_fmt(vec)} | {_ratio(ours, vec)} |"
+    )
+
+
 def main(argv=None):
     global gymnax
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -206,8 +226,6 @@ def main(argv=None):
         f"{platform.processor() or platform.machine()}; medians of {args.repeats} "
         "interleaved repeats; steps/s in millions (M) unless marked k"
     )
-    ratio = lambda a, b: "—" if b is None else f"{a / b:.2f}"  # noqa: E731
-    fmt = lambda v: "—" if v is None else (f"{v / 1e6:.2f}M" if v >= 1e5 else f"{v / 1e3:.0f}k")  # noqa: E731
     rows, record = [], []
     for name in args.envs.split(","):
         singles = [gym_single(name, 20_000) for _ in range(3)]
@@ -237,31 +255,15 @@ def main(argv=None):
             record.append({"env": name, "batch": batch, "steps": steps,
                            "seconds": times, "compile_s": comp,
                            "gym_steps_per_s": singles, "gym_vec_steps_per_s": vecs})
-            ours = sps["jaxirl"]
-            gx = sps.get("gymnax")
-            print(
-                f"| {name} | {batch} | {fmt(ours)} | {comp['jaxirl']:.2f} s | "
-                f"{fmt(sps.get('bare'))} | {ratio(ours, sps.get('bare'))} | {fmt(gx)} | "
-                f"{'—' if gx is None else f'{ours / gx:.2f}'} | {fmt(single)} | "
-                f"{ours / single:.0f} | {fmt(vec)} | "
-                f"{'—' if vec is None else f'{ours / vec:.2f}'} |",
-                flush=True,
-            )
+            print(_row(name, batch, sps, comp, single, vec), flush=True)
     print()
     print(
         "| env | batch | jaxirl steps/s | jaxirl compile | bare jnp | ÷bare | gymnax "
         "| ÷gymnax | gymnasium (1 env) | ÷gym | gymnasium vector | ÷gym-vec |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, batch, sps, comp, single, vec in rows:
-        ours, gx = sps["jaxirl"], sps.get("gymnax")
-        print(
-            f"| {name} | {batch} | {fmt(ours)} | {comp['jaxirl']:.2f} s | "
-            f"{fmt(sps.get('bare'))} | {ratio(ours, sps.get('bare'))} | {fmt(gx)} | "
-            f"{'—' if gx is None else f'{ours / gx:.2f}'} | {fmt(single)} | "
-            f"{ours / single:.0f} | {fmt(vec)} | "
-            f"{'—' if vec is None else f'{ours / vec:.2f}'} |"
-        )
+    for row in rows:
+        print(_row(*row))
     if args.json:
         # seconds: each contender's warm call of ``steps`` x ``batch`` steps, a repeat
         write_json(args.json, {"benchmark": "envs", "repeats": args.repeats,

@@ -185,6 +185,12 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
                 flush=True,
             )
+    _print_table(args, names, rows)
+    return _compare_sb3(args, argv, names, rows)
+
+
+def _print_table(args, names: list[str], rows: dict[str, list[dict]]) -> None:
+    """The medians of every environment's repeats, as a markdown table."""
     dev = jax.devices()[0]
     print(
         f"jaxirl.ppo, jax {jax.__version__}, {dev.platform} ({dev.device_kind}), "
@@ -217,6 +223,11 @@ def main(argv: list[str] | None = None) -> int:
         ]
         print("| " + " | ".join(cells) + " |")
     print()
+
+
+def _compare_sb3(args, argv, names: list[str], rows: dict[str, list[dict]]) -> int:
+    """stable-baselines3 side by side where installed (else its reference
+    figures); writes ``--json``."""
     if importlib.util.find_spec("stable_baselines3") is None:
         refs = ", ".join(f"{n} ~{s:.0f} s" for n, s in SB3_REFERENCE.items())
         print(

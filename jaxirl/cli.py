@@ -19,8 +19,14 @@ from jaxirl.run_config import DEFAULT_ENV, RunConfig, ppo_fields, unused_dir
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
-    """The run settings of ``RunConfig`` that both commands take."""
-    a = p.add_argument
+    """The run settings of ``RunConfig`` that both commands take: the task and its
+    reward's units, then the budgets and the rest, in that order in ``--help``."""
+    _task_arguments(p.add_argument)
+    _budget_arguments(p.add_argument)
+
+
+def _task_arguments(a) -> None:
+    """The environment, its demonstrations and the reward's units."""
     a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}; "
       "brax's as brax/<name>[@backend]; reach/d<d>[-r<r>], a goal in d dimensions "
       "(r of them relevant, see envs/reach.py)")
@@ -61,6 +67,10 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "
       "jaxirl.families.action_cost), for tasks that charge for the action")
+
+
+def _budget_arguments(a) -> None:
+    """The budgets, the reward's optimiser, the controls and the caches."""
     a("--epochs", type=int, help="the most IRL epochs: a method with a criterion "
       "(the feature gap of rbf and poly) stops sooner when it plateaus, the others "
       "run them all (default: the task's, jaxirl.task_settings, times the method's "

@@ -197,17 +197,17 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
       ``IRL(init, step, cfg, family, init_policy)``: ``init(key, reward_params,
       hparams, ppo_state=None) -> IRLState`` (the policy ``init_policy`` of the first
       of ``jax.random.split(key)``, unless ``ppo_state`` is that already: the same
-      for every family, so a host can compile it once for several) and
-      ``step(state, expert) -> (state, metrics)``, ``expert`` an
-      ``Expert`` or the ``[N, d]`` expert states, where metrics hold ``gap``
-      (``||mu_E - mu_R||``, means over the live states, before the update; with
-      ``hp.absorbing`` the live fractions are one more feature), ``live`` (the
-      rollout's live fraction; 1 without absorbing states), ``loss``,
-      ``rollout_return`` (mean true return of the rollout's first episodes, capped at
-      ``rollout_steps``), ``reward_return`` (their mean return on the reward PPO
-      trained on: what a fresh policy's stopping rule reads), ``ppo_return`` (mean true return of training episodes in the
-      last PPO update), ``lr`` (the weights' step this epoch), ``reward_params`` (after
-      the update) and the family's ``report`` (RBF: ``widths [K_max]``).
+      for every family, so a host can compile it once for several) and ``step(state,
+      expert) -> (state, metrics)``, ``expert`` an ``Expert`` or the ``[N, d]`` expert
+      states, where metrics hold ``gap`` (``||mu_E - mu_R||``, means over the live
+      states, before the update; with ``hp.absorbing`` the live fractions are one more
+      feature), ``live`` (the rollout's live fraction; 1 without absorbing states),
+      ``loss``, ``rollout_return`` (mean true return of the rollout's first episodes,
+      capped at ``rollout_steps``), ``reward_return`` (their mean return on the reward
+      PPO trained on: what a fresh policy's stopping rule reads), ``ppo_return`` (mean
+      true return of training episodes in the last PPO update), ``lr`` (the weights'
+      step this epoch), ``reward_params`` (after the update) and the family's
+      ``report`` (RBF: ``widths [K_max]``).
     """
     ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=family.reward,
                                        reward_inputs=family.inputs)
@@ -245,11 +245,9 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
         )
         # with absorbing states the live fraction is one more feature (the bias's)
         gap = jnp.linalg.norm(mu_e - mu_p)
+        gap = jnp.where(hp.absorbing > 0, jnp.hypot(gap, expert_live - policy_live), gap)
         metrics = dict(
-            gap=jnp.where(hp.absorbing > 0,
-                          jnp.hypot(gap, expert_live - policy_live), gap),
-            live=policy_live,
-            loss=loss,
+            gap=gap, live=policy_live, loss=loss,
             rollout_return=first_episodes_return(traj, weights),
             reward_return=_reward_return(family, params, policy_obs, weights),
             ppo_return=ppo_metrics["episode_return"][-1],
