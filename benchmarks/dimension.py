@@ -1,7 +1,7 @@
 """How the learned reward scales with the state's dimension: ``reach/d<d>[-r<r>]``.
 
     python benchmarks/dimension.py [--dims 4,8,16,32,64] [--relevant all,2]
-        [--methods rbf,rbf-relevance,poly,airl,gail,bc] [--seeds 0,1,2]
+        [--methods rbf,rbf-relevance,poly,airl,gail,bc,nearest,pwil] [--seeds 0,1,2]
         [--eval-episodes 100] [--out runs/dimension] [--json FILE] [--cost-dims ...]
         [--update]
 
@@ -15,8 +15,10 @@ are reused), scored by its
 normalised return, (score - random) / (expert - random), over ``--eval-episodes``
 episodes. Methods: ``rbf`` (the default geometry), ``rbf-relevance`` (``--geometry
 relevance``; its runs carry the polynomial baseline beside them), ``poly``, ``airl``
-(AIRL's reward ``g``, a fresh policy), ``gail`` (its own policy), ``bc``; the rbf runs
-carry the controls (constant and random rewards).
+(AIRL's reward ``g``, a fresh policy), ``gail`` (its own policy), ``bc``, and the null
+kernel baselines ``nearest`` (the nearest-expert-state reward, a fresh policy) and
+``pwil`` (its own policy); the rbf runs carry the controls (constant and random
+rewards).
 
 The cost of one IRL epoch (the default rbf step, compiled, median of ``--cost-epochs``
 epochs after the first) is measured in this process for each of ``--cost-dims``.
@@ -53,6 +55,8 @@ METHODS = {  # name -> jaxirl.train arguments
     "airl": ["--method", "airl", "--no-controls", "--no-baseline"],
     "gail": ["--method", "gail", "--no-controls", "--no-baseline"],
     "bc": ["--method", "bc", "--no-controls", "--no-baseline"],
+    "nearest": ["--method", "nearest", "--no-controls", "--no-baseline"],
+    "pwil": ["--method", "pwil", "--no-controls", "--no-baseline"],
 }
 
 
