@@ -1,4 +1,7 @@
-"""Shared fixtures: small CartPole demonstrations made without training an expert."""
+"""Shared fixtures: small CartPole demonstrations made without training an expert;
+the modules with the most long cases first."""
+
+import collections
 
 import jax
 import pytest
@@ -31,3 +34,12 @@ def x64():
                   else jax.experimental.enable_x64)
     with enable_x64(True):
         yield
+
+
+def pytest_collection_modifyitems(items):
+    """The modules with the most ``slow`` cases run first, each module's tests in
+    their order: the two workers (``--dist loadscope``, a module to a worker) then end
+    on short modules together, not one of them on a long one."""
+    slow = collections.Counter(i.module.__name__ for i in items
+                               if i.get_closest_marker("slow"))
+    items.sort(key=lambda i: -slow[i.module.__name__])

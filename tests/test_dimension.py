@@ -14,15 +14,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.mark.slow
-def test_relevance_learns_a_reward_among_distractors(tmp_path) -> None:
-    """reach/d12-r2 (2 relevant coordinates of 12): a fresh policy on the learned reward
-    earns at least 0.85 of the way from random to the expert, far above the constant
-    control; the results file holds the per-seed figure (an epoch's cost is the
-    benchmark's to time, ``--cost-dims``, not a test's)."""
+def test_the_default_learns_a_reward_among_distractors(tmp_path) -> None:
+    """reach/d12-r2 (2 relevant coordinates of 12), the default geometry: a fresh
+    policy on the learned reward earns at least 0.85 of the way from random to the
+    expert, far above the constant control; the results file holds the per-seed
+    figure (an epoch's cost is the benchmark's to time, ``--cost-dims``, not a
+    test's)."""
     out = tmp_path / "dim.json"
     subprocess.run(
         [sys.executable, "benchmarks/dimension.py", "--dims", "12", "--relevant", "2",
-         "--methods", "rbf-relevance", "--seeds", "0", "--eval-episodes", "20",
+         "--methods", "rbf", "--seeds", "0", "--eval-episodes", "20",
          "--out", str(tmp_path / "runs"), "--json", str(out), "--cost-dims", ""],
         cwd=ROOT, check=True, env=dict(os.environ, JAXIRL_CACHE=str(tmp_path / "cache")),
     )

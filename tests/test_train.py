@@ -172,21 +172,20 @@ def _bad_pendulum_demos(tmp_path):
     return str(p)
 
 
-@pytest.mark.parametrize(
-    "case,message",
-    [
-        ("dim", "observation"),
-        ("method", "unknown width method 'wide'; valid methods: fixed, density"),
-        ("k", "K"),
-        ("missing", "no-such-file.npz"),
-        ("env", "unknown environment 'NoSuchEnv-v0'"),
-        ("coverage", "--coverage must be a finite number >= 0"),
-        ("fresh", "--fresh-epochs must be >= 1"),
-    ],
-)
-def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, tmp_path):
-    out = tmp_path / "run"
-    args = ["--env", "CartPole-v1", "--demos", demo_file, "--out", str(out), *SMALL]
+BAD_INPUTS = [
+    ("dim", "observation"),
+    ("method", "unknown width method 'wide'; valid methods: fixed, density"),
+    ("k", "K"),
+    ("missing", "no-such-file.npz"),
+    ("env", "unknown environment 'NoSuchEnv-v0'"),
+    ("coverage", "--coverage must be a finite number >= 0"),
+    ("fresh", "--fresh-epochs must be >= 1"),
+]
+
+
+def _bad_args(case, demo_file, tmp_path) -> list[str]:
+    args = ["--env", "CartPole-v1", "--demos", demo_file, "--out",
+            str(tmp_path / "run"), *SMALL]
     if case == "dim":
         args[3] = _bad_pendulum_demos(tmp_path)
     elif case == "method":
@@ -201,15 +200,30 @@ def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file, 
         args += ["--coverage", "-1"]
     elif case == "fresh":
         args += ["--fresh-epochs", "0"]
+    return args
+
+
+@pytest.mark.parametrize("case,message", BAD_INPUTS)
+def test_bad_inputs_exit_with_one_line_and_no_run_dir(case, message, demo_file,
+                                                      tmp_path, capsys):
+    # In this process (the command's main): the exit status and the one line.
+    assert train.main(_bad_args(case, demo_file, tmp_path)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and message in err[0], err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_bad_input_is_one_line_from_the_command_line(demo_file, tmp_path):
+    # The same as a user sees it: a process of its own, no traceback, status 2.
     proc = subprocess.run(
-        [sys.executable, "-m", "jaxirl.train", *args], capture_output=True, text=True
+        [sys.executable, "-m", "jaxirl.train", *_bad_args("dim", demo_file, tmp_path)],
+        capture_output=True, text=True,
     )
     assert proc.returncode == 2, proc.stderr
     err = proc.stderr.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: "), proc.stderr
-    assert message in err[0]
+    assert len(err) == 1 and err[0].startswith("error: ") and "observation" in err[0]
     assert "Traceback" not in proc.stderr
-    assert not out.exists()
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.slow
