@@ -91,3 +91,29 @@ def test_a_run_of_it(demo_file, tmp_path, capsys):
     np.testing.assert_allclose(np.asarray(jaxirl.reward(saved, x)),
                                np.asarray(NEAREST.reward(saved, jnp.asarray(x))))
     assert float(np.asarray(jaxirl.reward(saved, demos[:5])).min()) > -1e-2
+
+
+def test_a_reward_with_a_basis_trains_saves_and_loads(tmp_path):
+    # Units with a basis (the contrast's, on a task with moving distractors): the
+    # step's optimiser takes the parameters, and the saved reward loads with its basis.
+    from jaxirl import checkpoint
+    from jaxirl.config import make_hparams
+    from jaxirl.features import Standardiser
+    from jaxirl.irl import frozen, make_optimizer
+
+    std = fit_standardiser(EXPERT)
+    basis = np.diag([1.0, 1.0, 0.05, 1.0, 1.0]).astype(np.float32)
+    units = Standardiser(*(np.asarray(a, np.float32) for a in (std.mean, std.std, basis)))
+    p = nearest_params(EXPERT, seed=0, standardiser=units)
+    make_optimizer(NEAREST, p, frozen(make_hparams())).init(p)  # no structure error
+    checkpoint.save_reward(tmp_path, p)
+    saved = jaxirl.load_reward_params(tmp_path)
+    np.testing.assert_array_equal(np.asarray(saved.standardiser.basis), basis)
+    x = RNG.normal(size=(20, 5)).astype(np.float32)
+    np.testing.assert_allclose(np.asarray(jaxirl.reward(saved, x)),
+                               np.asarray(jaxirl.reward(p, x)), rtol=1e-6)
+    # the distractor-like coordinate counts a twentieth
+    y = x.copy()
+    y[:, 2] += 1.0
+    assert np.abs(np.asarray(jaxirl.reward(p, y)) - np.asarray(jaxirl.reward(p, x))
+                  ).max() < 0.1

@@ -31,7 +31,8 @@ import numpy as np
 from jaxirl import distributed, irl, pipeline
 from jaxirl.families import register_family
 from jaxirl.families.base import RewardFamily, standardised_rows
-from jaxirl.features import Standardiser, fit_standardiser, standardise
+from jaxirl.features import (Standardiser, basis_meta, fit_standardiser, standardise,
+                             template_standardiser)
 from jaxirl.methods.base import LearnedReward, Method, Setup
 from jaxirl.methods.poly import check  # the counts and --action-cost, as poly's
 from jaxirl.methods.shared import initial_states
@@ -87,7 +88,7 @@ def _template(meta: dict) -> NearestParams:
     return NearestParams(
         states=jnp.zeros((n, d), f32), weights=jnp.zeros((1,), f32),
         bias=jnp.zeros((), f32),
-        standardiser=Standardiser(jnp.zeros((d,), f32), jnp.ones((d,), f32)),
+        standardiser=template_standardiser(meta, d),
     )
 
 
@@ -96,14 +97,14 @@ NEAREST = register_family(RewardFamily(
     params_type=NearestParams,
     reward=reward,
     features=features,
-    labels=lambda p: NearestParams("frozen", "frozen", "frozen",
-                                   Standardiser("frozen", "frozen")),
+    labels=lambda p: jax.tree.map(lambda _: "frozen", p),
     mask_grads=lambda grads, hp: grads,
     penalties=lambda p, init, hp: (),
     project=lambda p, init, hp: p,
     report=lambda p: {},
     meta=lambda p: {"states": int(jnp.shape(p.states)[0]),
-                    "state_dim": int(jnp.shape(p.states)[-1])},
+                    "state_dim": int(jnp.shape(p.states)[-1]),
+                    **basis_meta(p.standardiser)},
     template=_template,
 ))
 
