@@ -334,7 +334,7 @@ def dimension_page(src: Source, page_dir: str) -> str:
     for r in src.rec["results"]:
         xs = r["per_seed"]
         out.append([r["env"], r["method"], seed_list([{"seed": s} for s in r["seeds"]]),
-                    mean_std(xs, 3), worst(xs, 3)]
+                    mean_std(xs, 3), iqm_cell(xs, with_ci=True), worst(xs, 3)]
                    + [num(r.get(k, r.get(alt)), 3)
                       for k, alt in (("bias_control", "constant_control"),
                                      ("random_control", None),
@@ -342,9 +342,10 @@ def dimension_page(src: Source, page_dir: str) -> str:
     text = (
         "## Higher dimensions (reach)\n\n"
         "The scored policy's normalised return per state dimension and method (mean "
-        "± std over seeds, worst seed), and beside it the means of the controls and "
-        "of the polynomial baseline where the runs carried them.\n\n"
-        + table(["env", "method", "seeds", "normalised", "worst seed",
+        "± std over seeds, the IQM with its 95% stratified bootstrap interval, worst "
+        "seed), and beside it the means of the controls and of the polynomial "
+        "baseline where the runs carried them.\n\n"
+        + table(["env", "method", "seeds", "normalised", "IQM [95% CI]", "worst seed",
                  "bias control (or constant +1)", "random control",
                  "polynomial baseline"], out)
     )

@@ -263,7 +263,8 @@ OTHERS = {
          "results": [{"env": "reach/d4", "d": 4, "relevant": "all", "method": "rbf",
                       "seeds": [0, 1], "mean": 0.0, "worst": 0.0,  # not read
                       "per_seed": [0.9, 0.7], "constant_control": 0.3}]},
-        ["| reach/d4 | rbf | 0,1 | 0.800 ± 0.100 | 0.700 | 0.300 | — | — |",
+        ["| reach/d4 | rbf | 0,1 | 0.800 ± 0.100 | 0.800 [0.700, 0.900] | 0.700 | 0.300 | — "
+         "| — |",
          "| 4 | 0.100 |\n| 16 | 0.200 |", "](../results/dimension.png)"], "results.md"),
 }
 
