@@ -1,8 +1,6 @@
 """A state reward with a learned action cost: values, gradients, the feature-matching
 update, the IRL step on a continuous task, saving, the controls, the CLI's checks."""
 
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -167,14 +165,14 @@ def test_no_negated_twin_without_termination_or_without_a_bias(states):
         "bias_control", "random_control"]
 
 
-def test_action_cost_on_discrete_actions_is_a_one_line_error(demo_file, tmp_path):
+def test_action_cost_on_discrete_actions_is_a_one_line_error(demo_file, tmp_path,
+                                                           capsys):
+    from jaxirl import train
+
     out = tmp_path / "run"
-    r = subprocess.run(
-        [sys.executable, "-m", "jaxirl.train", "--env", "CartPole-v1", "--demos",
-         demo_file, "--action-cost", "--epochs", "1", "--out", str(out)],
-        capture_output=True, text=True)
-    assert r.returncode == 2, r.stderr
-    assert r.stderr.strip().splitlines() == [(
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--action-cost",
+                       "--epochs", "1", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [(
         "error: --action-cost needs continuous actions; CartPole-v1's "
         "demonstrations have discrete ones")]
     assert not out.exists()

@@ -124,15 +124,15 @@ def test_a_finished_run_of_other_code_is_refused(tmp_path, capsys):
         provenance.check_reusable(str(run), {"provenance": resumed})
 
 
-def test_an_out_that_cannot_be_created_is_one_line(demo_file, tmp_path):
+def test_an_out_that_cannot_be_created_is_one_line(demo_file, tmp_path, capsys):
+    from jaxirl import train
+
     (tmp_path / "file").write_text("x")
     out = tmp_path / "file" / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "jaxirl.train", "--env", "CartPole-v1", "--demos",
-         demo_file, "--out", str(out), *TINY], capture_output=True, text=True)
-    assert proc.returncode == 2
-    err = proc.stderr.strip().splitlines()
-    assert len(err) == 1, proc.stderr
+    assert train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out", str(out),
+                       *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
     assert err[0].startswith(f"error: cannot create the run directory {out}: ")
 
 

@@ -272,22 +272,20 @@ def test_help_says_what_each_default_does(module, capsys):
     assert "(run by default)" in text and "(default: 1.0)" in text  # --lr
 
 
-def test_a_bug_keeps_its_traceback(demo_file, tmp_path):
+def test_a_bug_keeps_its_traceback(demo_file, tmp_path, monkeypatch, capsys):
     # A ValueError from inside the pipeline is not a user's input error: the command
-    # must not turn it into a one-line "error:" and exit 2.
-    code = (
-        "import sys\n"
-        "from jaxirl import pipeline, train\n"
-        "def broken(*a, **k):\n"
-        "    raise ValueError('an internal bug')\n"
-        "pipeline.make_machine = broken\n"
-        f"sys.exit(train.main(['--env', 'CartPole-v1', '--demos', {demo_file!r}, '--out', "
-        f"{str(tmp_path / 'run')!r}, '--quiet', '--k', '2']))\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode not in (0, 2), proc.stderr
-    assert "Traceback" in proc.stderr and "an internal bug" in proc.stderr
-    assert not proc.stderr.startswith("error: ")
+    # must not turn it into a one-line "error:" and exit 2 (it propagates, so Python
+    # prints its traceback).
+    from jaxirl import pipeline
+
+    def broken(*a, **k):
+        raise ValueError("an internal bug")
+
+    monkeypatch.setattr(pipeline, "make_machine", broken)
+    with pytest.raises(ValueError, match="an internal bug"):
+        train.main(["--env", "CartPole-v1", "--demos", demo_file, "--out",
+                    str(tmp_path / "run"), "--quiet", "--k", "2"])
+    assert "error: " not in capsys.readouterr().err
 
 
 def test_input_errors_share_one_base():
