@@ -137,7 +137,7 @@ def expert_units(cfg, expert_obs: np.ndarray,
         return fit
     diff, episode = _differences(cfg.spec), int(episode or cfg.expert_steps)
     if (uncontrolled(diff).shape[1] == 0  # every direction moves
-            or len(expert_obs) // max(episode, 1) <= READ_SHIFTS):  # ``unused``: none
+            or _too_few_episodes(len(expert_obs), episode)):  # ``unused``: none
         return fit
     return contrasted(fit, diff, _contrast_starts(cfg.spec), expert_obs, episode)
 
@@ -223,6 +223,12 @@ def _correlations(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return np.pad(rho, (0, left.shape[1] - len(rho))), wa @ left
 
 
+def _too_few_episodes(n: int, episode: int) -> bool:
+    """Whether ``n`` states of episodes of about ``episode`` steps are too few
+    episodes (``READ_SHIFTS`` or fewer) to tell a followed target from chance."""
+    return n // max(episode, 1) <= READ_SHIFTS
+
+
 def unused(w: np.ndarray, start_cov: np.ndarray, expert_z: np.ndarray,
            episode: int) -> np.ndarray:
     """The functionals of ``w [d, u]`` (no action changes them) that the expert's
@@ -241,7 +247,7 @@ def unused(w: np.ndarray, start_cov: np.ndarray, expert_z: np.ndarray,
     in every coordinate (about 0.9), distractors the expert ignores only by chance
     and through time, which the shifted pairs share."""
     n = len(expert_z)
-    if n // max(episode, 1) <= READ_SHIFTS:  # too few episodes to tell chance apart
+    if _too_few_episodes(n, episode):
         return w[:, :0]
     z = expert_z - expert_z.mean(0)
     vals, vecs = np.linalg.eigh(start_cov + z.T @ z / n)

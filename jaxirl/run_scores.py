@@ -26,10 +26,11 @@ def _expert_returns(data) -> dict:
 
 
 def _evaluate(cfg, lr, final, data, submit) -> dict[str, Any]:
-    """``(returns, controls, curve)``: every policy's true return for a learned reward
-    ``lr`` (``LearnedReward``): the IRL policy, a fresh policy, the controls
-    (``jaxirl.scoring.control_rewards``); the controls' rewards; the fresh policy's
-    true rollout return after each epoch. ``submit`` runs each policy's episodes (on
+    """``(returns, controls, curve, stopping)``: every policy's true return for a
+    learned reward ``lr`` (``LearnedReward``): the IRL policy, a fresh policy, the
+    controls (``jaxirl.scoring.control_rewards``); the controls' rewards; the fresh
+    policy's true rollout return after each epoch; what stopped each policy's
+    training. ``submit`` runs each policy's episodes (on
     a worker thread while the next policy trains: the returns are then ``Future`` s);
     the numbers are the same (every evaluation has its own seeds)."""
     machine = lr.machine
@@ -69,7 +70,7 @@ def normalised(returns: dict) -> dict[str, float | None]:
 
 
 def scores(cfg, method: Method, s: Setup, final, data, timings,
-            side: overlap.Side | None) -> tuple:
+           side: overlap.Side | None) -> tuple:
     """``(returns, learned reward or None, agreement, baseline, stopping)`` of a
     finished run (``stopping``: what ended each fresh policy's training)."""
     worker = overlap.host_worker()
