@@ -19,6 +19,7 @@ from flax import serialization
 
 from jaxirl.errors import UserError
 from jaxirl.families import family_of, get_family
+from jaxirl.families.rbf import RBFParams
 from jaxirl.features import Standardiser
 from jaxirl.reward import reward
 
@@ -32,16 +33,31 @@ def _child(tree, key: str):
     return getattr(tree, key, None)
 
 
-def _basis_keys(tree, state, saving: bool):
-    """``state`` (a state dict of ``tree``) with every ``Standardiser`` without a basis
-    saved without the key (``saving``) or restored with it: files of a reward or run
-    without a basis keep the bytes they had before ``Standardiser.basis`` existed."""
+_ARRAYS = (np.ndarray, np.generic, jax.Array)
+
+
+def _compat_keys(tree, state, saving: bool):
+    """``state`` (a state dict of ``tree``) as files written before two fields existed
+    have it:
+
+    - every ``Standardiser`` without a basis saved without the key (``saving``) or
+      restored with it: files of a reward or run without a basis keep the bytes they
+      had before ``Standardiser.basis`` existed;
+    - an ``RBFParams`` whose ``outside`` weight is 0 saved without it, and one read
+      from a file without it restored with it at 0: a reward that learned no outside
+      weight (``--no-outside``, or written before it existed) keeps its bytes.
+    """
     if not isinstance(state, dict):
         return state
     if isinstance(tree, Standardiser) and tree.basis is None:
         state = ({k: v for k, v in state.items() if k != "basis"} if saving
                  else {**state, "basis": None})
-    return {k: _basis_keys(_child(tree, k), v, saving) for k, v in state.items()}
+    if isinstance(tree, RBFParams) and isinstance(tree.outside, _ARRAYS):
+        if saving and not np.any(state.get("outside", 1)):
+            state = {k: v for k, v in state.items() if k != "outside"}
+        elif not saving and "outside" not in state:
+            state = {**state, "outside": np.zeros_like(np.asarray(tree.outside))}
+    return {k: _compat_keys(_child(tree, k), v, saving) for k, v in state.items()}
 
 
 class CheckpointError(UserError):
@@ -105,14 +121,14 @@ def to_host(tree):
 
 def state_dict(tree) -> dict:
     """flax's state dict of ``tree``, a ``Standardiser`` without a basis as before it
-    had one (``_basis_keys``)."""
-    return _basis_keys(tree, serialization.to_state_dict(tree), saving=True)
+    had one (``_compat_keys``)."""
+    return _compat_keys(tree, serialization.to_state_dict(tree), saving=True)
 
 
 def from_state(template, state: dict):
     """flax's ``from_state_dict`` of a ``state_dict``: ``template``'s pytree."""
     return serialization.from_state_dict(
-        template, _basis_keys(template, state, saving=False))
+        template, _compat_keys(template, state, saving=False))
 
 
 def to_bytes(tree) -> bytes:

@@ -67,6 +67,10 @@ def _task_arguments(a) -> None:
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "
       "jaxirl.families.action_cost), for tasks that charge for the action")
+    a("--outside", action=argparse.BooleanOptionalAction, default=True,
+      help="rbf: learn a weight on lying outside every kernel (the feature "
+      "1 - max_k phi_k; see jaxirl.families.rbf), so that leaving the expert's states "
+      "earns what the demonstrations say of it rather than the bias; on by default")
 
 
 def _budget_arguments(a) -> None:

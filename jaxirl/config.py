@@ -65,6 +65,8 @@ class Hparams(NamedTuple):
         state weights still match means over each side's live states, and the
         reward's constant ``bias`` learns from the difference of the live fractions
         (``jaxirl.losses``). 0: plain means over the states, the bias fixed.
+      outside: 1 lets an RBF reward's weight on being outside every kernel learn
+        (``jaxirl.families.rbf``), 0 holds it at 0.
     """
 
     lr: Any
@@ -76,6 +78,7 @@ class Hparams(NamedTuple):
     width_mask: Any
     centre_mask: Any
     absorbing: Any
+    outside: Any
 
 
 def make_hparams(
@@ -89,6 +92,7 @@ def make_hparams(
     learn_widths: bool = False,
     learn_centres: bool = False,
     absorbing: bool = False,
+    outside: bool = True,
 ) -> Hparams:
     """``Hparams`` as float32 scalars (the defaults are the report's settings)."""
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
@@ -102,6 +106,7 @@ def make_hparams(
         width_mask=f(float(learn_widths)),
         centre_mask=f(float(learn_centres)),
         absorbing=f(float(absorbing)),
+        outside=f(float(outside)),
     )
 
 

@@ -75,7 +75,7 @@ def reward(params: RewardParams, states: jax.Array) -> jax.Array:
     return family_of(params).reward(params, states)
 
 
-_TRAINABLE = ("centres", "log_widths", "log_chol", "weights")
+_TRAINABLE = ("centres", "log_widths", "log_chol", "weights", "outside")
 _CONSTANTS = ("bias", "mask", "mean", "std")
 
 
@@ -85,13 +85,14 @@ class RBFReward(nn.Module):
     Variables (plain dict pytrees, created without any RNG):
 
     * ``"params"``: ``centres [K_max, d]``, ``log_widths [K_max]``,
-      ``log_chol [K_max, d, d]``, ``weights [K_max]``: what an optimiser trains.
+      ``log_chol [K_max, d, d]``, ``weights [K_max]``, ``outside []``: what an
+      optimiser trains.
     * ``"constants"``: ``bias []``, ``mask [K_max]``, ``mean [d]``, ``std [d]``:
       fixed by the host initialiser; never trained.
 
     Initial values come from ``init_params`` (an :class:`RBFParams`, e.g. from
     :func:`jaxirl.widths.init_rbf`); without it: centres 0, widths 1, isotropic,
-    weights 0, bias 0, all slots live, identity standardiser.
+    weights, bias and outside weight 0, all slots live, identity standardiser.
 
     Standalone::
 
@@ -177,6 +178,7 @@ class RBFReward(nn.Module):
             log_chol=p["log_chol"],
             weights=p["weights"],
             bias=c["bias"],
+            outside=p["outside"],
             mask=c["mask"],
             standardiser=Standardiser(mean=c["mean"], std=c["std"],
                                       basis=c.get("basis")),
@@ -193,6 +195,7 @@ class RBFReward(nn.Module):
                 log_chol=jnp.zeros((k, c, c)),
                 weights=jnp.zeros((k,)),
                 bias=jnp.zeros(()),
+                outside=jnp.zeros(()),
                 mask=jnp.ones((k,)),
                 standardiser=Standardiser(mean=jnp.zeros((d,)), std=jnp.ones((d,))),
             )
@@ -208,6 +211,7 @@ class RBFReward(nn.Module):
             "log_chol": (self.k_max, self._chol_size(), self._chol_size()),
             "weights": (self.k_max,),
             "bias": (),
+            "outside": (),
             "mask": (self.k_max,),
             "mean": (self.dim,),
             "std": (self.dim,),

@@ -45,6 +45,7 @@ class RunConfig:
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     contrast: bool = True  # expert geometry: set aside what no action moves (geometry)
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
+    outside: bool = True  # rbf: a learned weight on lying outside every kernel
     epochs: int | None = None  # the most IRL epochs (fewer on a plateau)
     fresh_epochs: int | None = None  # the most of a fresh policy's and a control's
     min_epochs: int | None = None  # the fewest of either

@@ -182,6 +182,10 @@ def control_rewards(learned, key, flip: bool = False) -> dict:
     - ``random_control``: random normal state weights scaled to the learned weights'
       norm, the learned bias kept (only the reward's shape is random).
 
+    An RBF reward's ``outside`` weight, where it learned one, counts among the state
+    weights: 0 in the constant controls, random in the random one (drawn with the
+    weights, the norm over both).
+
     An action-cost reward (``ActionCostParams``) keeps its learned action cost in
     every control: the controls are its base's. Eager: under one ``jax.jit`` XLA
     fuses the norms with their neighbours and the random weights differ in their last
@@ -193,12 +197,26 @@ def control_rewards(learned, key, flip: bool = False) -> dict:
     if isinstance(learned, ActionCostParams):
         return {name: learned._replace(base=base)
                 for name, base in control_rewards(learned.base, key, flip).items()}
-    const = learned._replace(weights=jnp.zeros_like(learned.weights))
+    # an RBF reward's learned outside weight is one more state weight
+    outside = getattr(learned, "outside", None)
+    if outside is None or not bool(jnp.any(outside != 0)):
+        outside = None
+
+    def with_weights(w: jax.Array):  # the state weights, the outside's last if any
+        if outside is None:
+            return learned._replace(weights=w)
+        return learned._replace(weights=w[:-1], outside=w[-1].reshape(outside.shape))
+
+    weights = learned.weights * getattr(learned, "mask", 1.0)
+    draw = jax.random.normal(key, weights.shape) * getattr(learned, "mask", 1.0)
+    if outside is not None:
+        weights = jnp.append(weights, outside)
+        draw = jnp.append(draw, jax.random.normal(jax.random.fold_in(key, 1)))
+    const = with_weights(jnp.zeros_like(weights))
     out = {"bias_control": const}
     if flip and bool(jnp.any(learned.bias != 0)):
         out["flipped_bias_control"] = const._replace(bias=-learned.bias)
-    scale = float(jnp.linalg.norm(learned.weights)) or 1.0
-    w = jax.random.normal(key, learned.weights.shape) * getattr(learned, "mask", 1.0)
-    out["random_control"] = learned._replace(
-        weights=w * scale / (jnp.linalg.norm(w) + 1e-12))
+    scale = float(jnp.linalg.norm(weights)) or 1.0
+    out["random_control"] = with_weights(
+        draw * scale / (jnp.linalg.norm(draw) + 1e-12))
     return out

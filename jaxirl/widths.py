@@ -231,6 +231,7 @@ def _padded_params(
         log_chol=padded(log_chol),
         weights=padded(np.zeros(k)),
         bias=_device(np.float64(0.0)),
+        outside=_device(np.float64(0.0)),
         mask=padded(np.ones(k)),
         standardiser=jax.tree.map(_device, units),
     )

@@ -48,6 +48,7 @@ def make_rbf(
         log_chol=jnp.asarray(log_chol),
         weights=jnp.asarray(rng.normal(size=k)),
         bias=jnp.asarray(0.25),
+        outside=jnp.asarray(-0.4),
         mask=jnp.ones(k),
         standardiser=Standardiser(
             mean=jnp.asarray(rng.normal(size=d)),
@@ -75,7 +76,7 @@ def _states(seed: int, n: int = 5, d: int = D) -> jax.Array:
 @pytest.mark.usefixtures("x64")
 @pytest.mark.parametrize("covariance", [False, True], ids=["isotropic", "cov"])
 @pytest.mark.parametrize(
-    "name", ["centres", "log_widths", "log_chol", "weights", "states"]
+    "name", ["centres", "log_widths", "log_chol", "weights", "outside", "states"]
 )
 def test_rbf_gradients_match_finite_differences(name: str, covariance: bool) -> None:
     params = make_rbf(covariance=covariance)
@@ -118,6 +119,7 @@ def test_gradient_closed_forms() -> None:
         log_chol=jnp.zeros((1, 1, 1)),
         weights=jnp.array([2.0]),
         bias=jnp.array(0.0),
+        outside=jnp.array(0.0),
         mask=jnp.ones(1),
         standardiser=Standardiser(mean=jnp.zeros(1), std=jnp.ones(1)),
     )
@@ -129,6 +131,7 @@ def test_gradient_closed_forms() -> None:
     np.testing.assert_allclose(g.weights, [e])
     np.testing.assert_allclose(g.centres, [[2 * 1.5 * e]])
     assert float(g.bias) == 1.0
+    np.testing.assert_allclose(g.outside, 1 - e)  # d/do of o (1 - max_k phi_k)
 
 
 @pytest.mark.parametrize("log_width", [-1e3, -7.0, 7.0, 1e3])
@@ -168,7 +171,9 @@ def test_shapes_and_features() -> None:
     )
     phi = features_jit(params, _states(0))
     np.testing.assert_allclose(
-        reward_jit(params, _states(0)), phi @ params.weights + params.bias, rtol=1e-6
+        reward_jit(params, _states(0)),
+        phi @ params.weights + params.bias + params.outside * (1 - phi.max(-1)),
+        rtol=1e-6, atol=1e-7,
     )
     # [d] and [..., d] agree with the flat batch.
     grid = _states(0).reshape(5, 1, D)
@@ -320,7 +325,8 @@ def test_linen_module_inside_bigger_model() -> None:
         return model.apply({"params": p, "constants": variables["constants"]}, s).sum()
 
     grads = jax.jit(jax.grad(loss))(variables["params"])
-    assert set(grads["reward"]) == {"centres", "log_widths", "log_chol", "weights"}
+    assert set(grads["reward"]) == {"centres", "log_widths", "log_chol", "weights",
+                                    "outside"}
     _, (expected, _) = total_and_grads(p0, s)
     chex.assert_trees_all_close(
         grads["reward"],
@@ -364,21 +370,27 @@ def test_a_basis_is_applied_saved_and_loaded(maker, tmp_path) -> None:
 
 
 def test_a_reward_saved_before_the_basis_loads_and_saves_its_bytes(tmp_path) -> None:
-    """A reward file written before ``Standardiser.basis`` existed (a standardiser of
-    two fields) restores, and saving the restored reward writes the same bytes."""
+    """A reward file written before ``Standardiser.basis`` and ``RBFParams.outside``
+    existed (a standardiser of two fields, no outside weight) restores (the outside
+    weight 0), and saving the restored reward writes the same bytes; a learned outside
+    weight is saved and restored."""
     from flax import serialization
 
     from jaxirl import checkpoint
 
-    p = make_rbf(seed=5)
-    state = {f: np.asarray(getattr(p, f)) for f in p._fields if f != "standardiser"}
+    learned = make_rbf(seed=5)
+    checkpoint.save_reward(tmp_path, learned)
+    assert float(checkpoint.load_reward_params(tmp_path).outside) == pytest.approx(-0.4)
+    p = learned._replace(outside=jnp.zeros_like(learned.outside))
+    state = {f: np.asarray(getattr(p, f)) for f in p._fields
+             if f not in ("standardiser", "outside")}
     state["standardiser"] = {"mean": np.asarray(p.standardiser.mean),
                              "std": np.asarray(p.standardiser.std)}
     old = serialization.msgpack_serialize(state, in_place=True)
     checkpoint.save_reward(tmp_path, p)  # the meta; then the old layout's bytes
     (tmp_path / checkpoint.REWARD_FILE).write_bytes(old)
     back = checkpoint.load_reward_params(tmp_path)
-    assert back.standardiser.basis is None
+    assert back.standardiser.basis is None and float(back.outside) == 0.0
     s = _states(5)
     np.testing.assert_allclose(reward(back, s), reward(p, s), rtol=1e-6)
     assert checkpoint.to_bytes(back) == old

@@ -1,4 +1,5 @@
-"""The RBF reward family: ``R(s) = w . phi(standardise(s)) + b`` (docs/method.md).
+"""The RBF reward family: ``R(s) = w . phi(z) + b + o (1 - max_k phi_k(z))``, ``z`` the
+standardised state (docs/method.md).
 
 Isotropic and covariance-aware kernels share one parametrisation (see
 ``jaxirl.features``); K is padded to ``K_max`` with a mask, so one compiled step serves
@@ -6,6 +7,13 @@ every K and width method. ``bias`` is a constant offset, trained with the weight
 with absorbing states (``Hparams.absorbing``; without them the feature-matching loss
 has gradient ``1 - 1 = 0`` in it); it also lets a constant-reward control share shapes
 with a learned reward (weights 0, bias 1).
+
+``outside`` weighs one more feature, ``1 - max_k phi_k``: 0 at a centre, 1 far from
+every kernel. Without it a state outside every kernel's reach earns the bias whatever
+the weights learned, which is more than the states near a centre of negative weight:
+a fresh policy was then paid to leave the expert's states (on a balanced pole, to drop
+it). Its weight learns by feature matching like the others (``Hparams.outside``), and
+falls while the policy's states lie further from the kernels than the expert's.
 """
 
 from __future__ import annotations
@@ -33,6 +41,8 @@ class RBFParams(NamedTuple):
             O(d) a state (``jaxirl.widths.init_rbf``'s ``covariance``).
         weights: ``[K_max]`` reward weights (unconstrained sign).
         bias: ``[]`` constant offset (trained only with ``Hparams.absorbing``).
+        outside: ``[]`` weight of the outside feature ``1 - max_k phi_k`` (trained only
+            with ``Hparams.outside``).
         mask: ``[K_max]`` 1 for live centres, 0 for padding.
         standardiser: expert :class:`~jaxirl.features.Standardiser`
             (``mean [d]``, ``std [d]``).
@@ -43,6 +53,7 @@ class RBFParams(NamedTuple):
     log_chol: jax.Array
     weights: jax.Array
     bias: jax.Array
+    outside: jax.Array
     mask: jax.Array
     standardiser: Standardiser
 
@@ -64,8 +75,11 @@ def features(params: RBFParams, states: jax.Array) -> jax.Array:
 
 
 def reward(params: RBFParams, states: jax.Array) -> jax.Array:
-    """``[...]`` reward ``weights . phi + bias`` of raw states ``[..., d]``."""
-    return features(params, states) @ params.weights + params.bias
+    """``[...]`` reward ``weights . phi + bias + outside (1 - max phi)`` of raw states
+    ``[..., d]`` (masked slots' features are 0, so the max is over live centres)."""
+    phi = features(params, states)
+    return (phi @ params.weights + params.bias
+            + params.outside * (1.0 - phi.max(-1, initial=0.0)))
 
 
 def pad_rbf(params: RBFParams, k_max: int) -> RBFParams:
@@ -131,6 +145,7 @@ def _labels(params: RBFParams) -> RBFParams:
         log_chol="frozen",
         weights="weights",
         bias="weights",
+        outside="weights",
         mask="frozen",
         standardiser=jax.tree.map(lambda _: "frozen", params.standardiser),
     )
@@ -138,11 +153,12 @@ def _labels(params: RBFParams) -> RBFParams:
 
 def _mask_grads(grads: RBFParams, hp) -> RBFParams:
     """Widths move only with ``hp.width_mask``, centres only with ``hp.centre_mask``,
-    the bias only with ``hp.absorbing``."""
+    the bias only with ``hp.absorbing``, the outside weight only with ``hp.outside``."""
     return grads._replace(
         log_widths=grads.log_widths * hp.width_mask,
         centres=grads.centres * hp.centre_mask,
         bias=grads.bias * hp.absorbing,
+        outside=grads.outside * hp.outside,
     )
 
 
@@ -175,6 +191,7 @@ def _template(meta: dict) -> RBFParams:
         log_chol=jnp.zeros((k, shape_d, shape_d), f32),
         weights=jnp.zeros((k,), f32),
         bias=jnp.zeros((), f32),
+        outside=jnp.zeros((), f32),
         mask=jnp.zeros((k,), f32),
         standardiser=template_standardiser(meta, d),
     )
