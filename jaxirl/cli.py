@@ -67,10 +67,12 @@ def _task_arguments(a) -> None:
       help="rbf and poly: a reward of the state and the action, the state reward plus "
       "a learned weight on the action's mean square (continuous actions; see "
       "jaxirl.families.action_cost), for tasks that charge for the action")
-    a("--outside", action=argparse.BooleanOptionalAction, default=True,
+    a("--outside", action=argparse.BooleanOptionalAction, default=None,
       help="rbf: learn a weight on lying outside every kernel (the feature "
       "1 - max_k phi_k; see jaxirl.families.rbf), so that leaving the expert's states "
-      "earns what the demonstrations say of it rather than the bias; on by default")
+      "earns what the demonstrations say of it rather than the bias. Default: on "
+      "where there are no absorbing states (--absorbing: there the learned constant "
+      "prices leaving, by ending the episode)")
 
 
 def _budget_arguments(a) -> None:

@@ -66,7 +66,10 @@ class Hparams(NamedTuple):
         reward's constant ``bias`` learns from the difference of the live fractions
         (``jaxirl.losses``). 0: plain means over the states, the bias fixed.
       outside: 1 lets an RBF reward's weight on being outside every kernel learn
-        (``jaxirl.families.rbf``), 0 holds it at 0.
+        (``jaxirl.families.rbf``), 0 holds it at 0. With absorbing states the
+        learned constant prices leaving the expert's states (by ending the episode),
+        and a weight on being outside too paid the policy to end its episodes or
+        never explore: off there by default.
     """
 
     lr: Any
@@ -92,9 +95,10 @@ def make_hparams(
     learn_widths: bool = False,
     learn_centres: bool = False,
     absorbing: bool = False,
-    outside: bool = True,
+    outside: bool | None = None,
 ) -> Hparams:
-    """``Hparams`` as float32 scalars (the defaults are the report's settings)."""
+    """``Hparams`` as float32 scalars (the defaults are the report's settings;
+    ``outside`` None: where there are no absorbing states)."""
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     return Hparams(
         lr=f(lr),
@@ -106,7 +110,7 @@ def make_hparams(
         width_mask=f(float(learn_widths)),
         centre_mask=f(float(learn_centres)),
         absorbing=f(float(absorbing)),
-        outside=f(float(outside)),
+        outside=f(float(not absorbing if outside is None else outside)),
     )
 
 

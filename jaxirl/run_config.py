@@ -45,7 +45,8 @@ class RunConfig:
     geometry: str = "expert"  # the reward's units (jaxirl.geometry): expert | relevance
     contrast: bool = True  # expert geometry: set aside what no action moves (geometry)
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
-    outside: bool = True  # rbf: a learned weight on lying outside every kernel
+    outside: bool | None = None  # rbf: a learned weight on lying outside every kernel
+    # (default: where there are no absorbing states; jaxirl.families.rbf)
     epochs: int | None = None  # the most IRL epochs (fewer on a plateau)
     fresh_epochs: int | None = None  # the most of a fresh policy's and a control's
     min_epochs: int | None = None  # the fewest of either
@@ -92,6 +93,8 @@ class RunConfig:
         cfg = dataclasses.replace(
             self, **{k: v for k, v in fill.items() if getattr(self, k) is None},
         )
+        if cfg.outside is None:
+            cfg = dataclasses.replace(cfg, outside=not cfg.absorbing)
         # the rate decays over the most updates a policy of the run can train
         horizon = max(int(cfg.epochs), cfg.fresh_budget) * int(cfg.ppo_updates)
         cfg = dataclasses.replace(cfg, ppo=ppo_fields(

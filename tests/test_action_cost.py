@@ -156,6 +156,27 @@ def test_every_control_keeps_the_learned_action_cost_and_bias(states):
                                np.linalg.norm(p.base.weights), rtol=1e-5)
 
 
+def test_the_outside_weight_is_a_state_weight_of_the_controls(states):
+    # A learned outside weight is 0 in the constant controls and drawn with the state
+    # weights in the random one (the norm over both); without one the controls are
+    # what they were (the random weights the same draw).
+    p = _params(states).base._replace(bias=jnp.float32(0.7),
+                                       weights=jnp.asarray([0.5, -1.0, 2.0]))
+    q = p._replace(outside=jnp.float32(-1.5))
+    c, d = (scoring.control_rewards(x, jax.random.key(0), flip=True) for x in (p, q))
+    for name in ("bias_control", "flipped_bias_control"):
+        assert float(d[name].outside) == 0.0
+        np.testing.assert_allclose(reward(d[name], states), reward(c[name], states))
+    rand, rand0 = d["random_control"], c["random_control"]
+    assert float(rand0.outside) == 0.0 and float(rand.outside) != 0.0
+    np.testing.assert_allclose(np.hypot(np.linalg.norm(rand.weights), rand.outside),
+                               np.hypot(np.linalg.norm(p.weights), -1.5), rtol=1e-5)
+    assert rand.bias == q.bias
+    # the same direction among the state weights as without an outside weight
+    np.testing.assert_allclose(rand.weights / np.linalg.norm(rand.weights),
+                               rand0.weights / np.linalg.norm(rand0.weights), rtol=1e-5)
+
+
 def test_no_negated_twin_without_termination_or_without_a_bias(states):
     p = _params(states).base
     assert list(scoring.control_rewards(p, jax.random.key(0), flip=True)) == [

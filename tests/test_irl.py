@@ -297,6 +297,30 @@ def test_absorbing_state_weights_match_live_means_whatever_the_live_fractions(ex
         np.testing.assert_allclose(s, steps[0], rtol=1e-5, atol=1e-7)
 
 
+def test_the_outside_weight_falls_when_the_policy_leaves_the_kernels(expert_obs):
+    # The outside feature 1 - max_k phi_k is matched like the others: its weight moves
+    # by lr (E_expert[1 - max phi] - E_policy[1 - max phi]); a policy whose states lie
+    # further from every kernel than the expert's lowers it, so that leaving the
+    # expert's states stops paying the bias. With hp.outside = 0 it stays at 0.
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    expert = jnp.asarray(expert_obs)
+    policy_obs = jnp.asarray(expert_obs[:200].reshape(20, 10, 4) * 3.0)
+    w = jnp.ones((20, 10))
+    out_e = float((1 - RBF.features(params, expert).max(-1)).mean())
+    out_p = float((1 - RBF.features(params, policy_obs).max(-1)).mean())
+    assert out_p > out_e + 0.1
+    for outside, step in ((True, out_e - out_p), (False, 0.0)):
+        hp = config.make_hparams(lr=1.0, outside=outside)
+        opt_state = irl.make_optimizer(RBF, params, hp).init(params)
+        new, _, _ = irl.update_reward(RBF, params, opt_state, params, hp, expert,
+                                      policy_obs, w, jnp.float32(1.0), jnp.float32(1.0))
+        np.testing.assert_allclose(float(new.outside - params.outside), step, atol=1e-5)
+        np.testing.assert_allclose(float(new.bias), 0.0)
+    far = jnp.full((1, 4), 1e3)  # outside every kernel: the bias plus the outside weight
+    np.testing.assert_allclose(
+        RBF.reward(new._replace(outside=jnp.float32(-0.5)), far), [-0.5], atol=1e-6)
+
+
 def test_absorbing_off_ignores_the_experts_live_fraction(machine, expert_obs):
     # hp.absorbing = 0 is the plain-means objective whatever Expert.live says, and an
     # [N, d] array is an Expert with live 1: one program, the same numbers.

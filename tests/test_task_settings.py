@@ -292,3 +292,16 @@ def test_the_policys_input_is_standardised_by_the_demonstrations():
     assert pipeline.with_demonstrations(mine, SimpleNamespace(expert_obs=obs)) is mine
     with pytest.raises(ValueError, match="not both"):
         ppo.PPOConfig(normalize_obs=True, obs_shift=(0.0,), obs_scale=(1.0,))
+
+
+@pytest.mark.parametrize("name, terminates", [("seals/CartPole-v0", False),
+                                              ("MountainCar-v0", True)])
+def test_the_outside_weight_learns_where_there_are_no_absorbing_states(name,
+                                                                       terminates):
+    from jaxirl.pipeline import run_hparams
+
+    cfg = RunConfig(env=name).resolved()
+    assert cfg.absorbing is terminates and cfg.outside is not terminates
+    assert float(run_hparams(cfg, False).outside) == float(not terminates)
+    for choice in (True, False):  # the flag chooses either way
+        assert RunConfig(env=name, outside=choice).resolved().outside is choice

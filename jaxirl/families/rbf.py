@@ -13,7 +13,10 @@ every kernel. Without it a state outside every kernel's reach earns the bias wha
 the weights learned, which is more than the states near a centre of negative weight:
 a fresh policy was then paid to leave the expert's states (on a balanced pole, to drop
 it). Its weight learns by feature matching like the others (``Hparams.outside``), and
-falls while the policy's states lie further from the kernels than the expert's.
+falls while the policy's states lie further from the kernels than the expert's. With
+absorbing states it stays 0 by default: the learned constant already prices leaving
+(by ending the episode), and the two together paid a policy to end its episodes or
+never explore (MountainCar-v0, whose expert ends its episodes at the goal).
 """
 
 from __future__ import annotations

@@ -142,5 +142,5 @@ def run_hparams(cfg, learn_widths: bool) -> config.Hparams:
         learn_widths=learn_widths,
         learn_centres=cfg.learn_centres and learn_widths,
         absorbing=bool(cfg.absorbing),
-        outside=cfg.outside,
+        outside=bool(cfg.outside),
     )
