@@ -42,6 +42,10 @@ _PPO = {
     ),
 }
 TIME_LIMIT = 1000
+# brax's environments whose step never sets ``done`` (brax/envs/<name>.py): their
+# episodes run to the time limit, so there is no absorbing state (the others end when a
+# body falls or a pole tips, unless built with terminate_when_unhealthy=False).
+_NEVER_END = frozenset({"reacher", "pusher", "halfcheetah", "swimmer", "humanoidstandup"})
 
 
 def is_brax_name(name: object) -> bool:
@@ -102,4 +106,5 @@ def brax_spec(name: str) -> EnvSpec:
         make=make,
         time_limit=TIME_LIMIT,
         expert_ppo=_PPO.get(env_name, _PPO["default"]),
+        terminates=env_name not in _NEVER_END,
     )

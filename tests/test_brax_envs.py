@@ -22,6 +22,17 @@ def test_brax_names_resolve_lazily_with_a_backend():
     )
 
 
+@pytest.mark.parametrize("name, ends", [
+    ("brax/reacher", False), ("brax/halfcheetah@positional", False),
+    ("brax/inverted_pendulum", True), ("brax/hopper", True),
+])
+def test_brax_specs_say_whether_episodes_end(name, ends):
+    # reacher's and halfcheetah's steps never set done (brax/envs/<name>.py); a spec
+    # that said otherwise would treat them as having absorbing states and leave the
+    # outside weight off.
+    assert envs.get_spec(name).terminates is ends
+
+
 @pytest.mark.parametrize("name, match", [
     ("brax/nope", "brax has no environment 'nope'.*inverted_pendulum"),
     ("brax/Pendulum-v1", "brax has no environment"),  # our port, not brax's own
