@@ -47,7 +47,8 @@ for _spec in (
 
 
 # The families whose members are made when first named: (is it a member's name, the
-# member's spec); brax's own environments as brax/<name>[@backend].
+# member's spec); brax's own environments as brax/<name>[@backend], their locomotion
+# tasks on seals' terms as seals-brax/<name>[@backend].
 _FAMILIES = (
     (brax_suite.is_brax_name, brax_suite.brax_spec),
     (reach.is_reach_name, reach.reach_spec),
@@ -97,6 +98,8 @@ def get_spec(env: str | EnvSpec | Env) -> EnvSpec:
     except (KeyError, TypeError):
         raise ValueError(
             f"unknown environment {env!r}; known environments: {', '.join(_SPECS)}, "
-            "brax's as brax/<name>[@backend], reach/d<d>[-r<r>], goal/d<n>[-rel][-cost] "
+            "brax's as brax/<name>[@backend] (seals' locomotion terms: "
+            "seals-brax/hopper, walker2d, halfcheetah), reach/d<d>[-r<r>], "
+            "goal/d<n>[-rel][-cost] "
             "and the held-out tasks random/<seed>"
         ) from None

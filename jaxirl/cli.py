@@ -28,7 +28,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
 def _task_arguments(a) -> None:
     """The environment, its demonstrations and the reward's units."""
     a("--env", default=DEFAULT_ENV, help=f"environment: {', '.join(envs.env_names())}; "
-      "brax's as brax/<name>[@backend]; reach/d<d>[-r<r>], a goal in d dimensions "
+      "brax's as brax/<name>[@backend] (on seals' terms: seals-brax/hopper, walker2d, "
+      "halfcheetah); reach/d<d>[-r<r>], a goal in d dimensions "
       "(r of them relevant, see envs/reach.py)")
     a("--demos", help="demonstrations: an .npz file (see jaxirl.demos) or a local "
       "Minari dataset, its directory or its id under $MINARI_DATASETS_PATH (default "

@@ -33,10 +33,34 @@ def test_brax_specs_say_whether_episodes_end(name, ends):
     assert envs.get_spec(name).terminates is ends
 
 
+def test_seals_brax_hopper_keeps_x_and_plays_out_a_fall():
+    # seals' terms: the observation has brax's hopper's coordinates and the x position
+    # in front (12 = 11 + 1); a hopper that falls is not ended, and is paid the healthy
+    # reward no more (its reward is its forward reward less the action's cost).
+    spec = envs.get_spec("seals-brax/hopper")
+    assert not spec.terminates and spec.time_limit == 1000
+    env, plain = spec.make(), envs.get_spec("brax/hopper@positional").make()
+    assert env.backend == "positional" and env.observation_size == 12
+    assert plain.observation_size == 11
+    state = env.reset(jax.random.key(0))
+    np.testing.assert_allclose(state.obs[1:], plain.reset(jax.random.key(0)).obs,
+                               atol=1e-6)
+    step = jax.jit(env.step)
+    for _ in range(20):  # full torque backwards tips the torso past 0.2 rad in 8 steps
+        state = step(state, -jnp.ones(env.action_size))
+    assert float(state.done) == 0.0
+    m = state.metrics
+    assert float(m["reward_healthy"]) == 0.0
+    np.testing.assert_allclose(float(state.reward),
+                               float(m["reward_forward"] + m["reward_ctrl"]), atol=1e-6)
+    np.testing.assert_allclose(float(state.obs[0]), float(m["x_position"]), atol=1e-6)
+
+
 @pytest.mark.parametrize("name, match", [
     ("brax/nope", "brax has no environment 'nope'.*inverted_pendulum"),
     ("brax/Pendulum-v1", "brax has no environment"),  # our port, not brax's own
     ("brax/ant@warp", "unknown brax backend 'warp'"),
+    ("seals-brax/ant", "seals-brax has no environment 'ant'.*hopper, walker2d"),
 ])
 def test_bad_brax_names_say_what_exists(name, match):
     with pytest.raises(ValueError, match=match):
