@@ -59,10 +59,9 @@ _PPO = {
         reward_scale=0.1,
     ),
 }
-# The locomotion experts (seals-brax/*): brax's own PPO settings for these bodies
-# (brax's training notebook: 2,048 environments, 20-step unrolls, 32 minibatches, 8
-# epochs, discount 0.97, learning rate 3e-4, entropy 1e-3, reward scale 10), about 10M
-# steps.
+# The locomotion experts (seals-brax/*): PPO as brax trains these bodies (thousands
+# of environments in short unrolls, many minibatches, discount 0.97, learning rate
+# 3e-4, a reward scale of 10), about 10M steps; not yet shown to make an expert.
 _LOCOMOTION_PPO = dict(
     num_envs=2048, num_steps=20, num_updates=240, update_epochs=8, num_minibatches=32,
     gamma=0.97, gae_lambda=0.95, clip_eps=0.3, ent_coef=1e-3, lr=3e-4,
