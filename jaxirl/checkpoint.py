@@ -37,15 +37,17 @@ _ARRAYS = (np.ndarray, np.generic, jax.Array)
 
 
 def _compat_keys(tree, state, saving: bool):
-    """``state`` (a state dict of ``tree``) as files written before two fields existed
-    have it:
+    """``state`` (a state dict of ``tree``) as files written before three fields
+    existed have it:
 
     - every ``Standardiser`` without a basis saved without the key (``saving``) or
       restored with it: files of a reward or run without a basis keep the bytes they
       had before ``Standardiser.basis`` existed;
     - an ``RBFParams`` whose ``outside`` weight is 0 saved without it, and one read
       from a file without it restored with it at 0: a reward that learned no outside
-      weight (``--no-outside``, or written before it existed) keeps its bytes.
+      weight (``--no-outside``, or written before it existed) keeps its bytes;
+    - an ``RBFParams`` without a learned metric (``log_scales [0]``, and the optimiser's
+      moments of it) saved without the key, and restored with the template's.
     """
     if not isinstance(state, dict):
         return state
@@ -57,6 +59,11 @@ def _compat_keys(tree, state, saving: bool):
             state = {k: v for k, v in state.items() if k != "outside"}
         elif not saving and "outside" not in state:
             state = {**state, "outside": np.zeros_like(np.asarray(tree.outside))}
+    if isinstance(tree, RBFParams) and isinstance(tree.log_scales, _ARRAYS):
+        if saving and np.size(state.get("log_scales", 1)) == 0:
+            state = {k: v for k, v in state.items() if k != "log_scales"}
+        elif not saving and "log_scales" not in state:
+            state = {**state, "log_scales": np.zeros_like(np.asarray(tree.log_scales))}
     return {k: _compat_keys(_child(tree, k), v, saving) for k, v in state.items()}
 
 

@@ -74,6 +74,11 @@ def _task_arguments(a) -> None:
       "earns what the demonstrations say of it rather than the bias. Default: on "
       "where there are no absorbing states (--absorbing: there the learned constant "
       "prices leaving, by ending the episode)")
+    a("--ard", action=argparse.BooleanOptionalAction, default=False,
+      help="rbf: learn a metric every kernel shares, one scale a standardised "
+      "coordinate (automatic relevance determination; see jaxirl.families.rbf), with "
+      "the widths (--width-method learned): the kernels become functions of the "
+      "coordinates along which the expert and the policy differ")
 
 
 def _budget_arguments(a) -> None:

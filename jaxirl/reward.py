@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from jaxirl.families import family_of, on_states
 from jaxirl.families.poly import PolyParams
-from jaxirl.families.rbf import RBFParams, pad_rbf, rbf_widths
+from jaxirl.families.rbf import RBFParams, has_ard, pad_rbf, rbf_widths
 from jaxirl.features import Standardiser
 
 __all__ = [
@@ -85,8 +85,8 @@ class RBFReward(nn.Module):
     Variables (plain dict pytrees, created without any RNG):
 
     * ``"params"``: ``centres [K_max, d]``, ``log_widths [K_max]``,
-      ``log_chol [K_max, d, d]``, ``weights [K_max]``, ``outside []``: what an
-      optimiser trains.
+      ``log_chol [K_max, d, d]``, ``weights [K_max]``, ``outside []`` and, with a
+      learned metric (``ard``), ``log_scales [d]``: what an optimiser trains.
     * ``"constants"``: ``bias []``, ``mask [K_max]``, ``mean [d]``, ``std [d]``:
       fixed by the host initialiser; never trained.
 
@@ -130,12 +130,21 @@ class RBFReward(nn.Module):
           ``covariance`` width method's) or ``[k_max, 0, 0]`` (isotropic, what
           ``init_rbf`` gives every other width method); None: as ``init_params`` has
           it, shaped without them.
+        ard: whether the kernels share a learned metric, ``log_scales [dim]``
+          (``jaxirl.families.rbf.with_ard``); None: as ``init_params`` has it, none
+          without them.
     """
 
     k_max: int
     dim: int
     init_params: RBFParams | None = None
     covariance: bool | None = None
+    ard: bool | None = None
+
+    def _ard(self) -> bool:
+        if self.ard is None:
+            return self.init_params is not None and has_ard(self.init_params)
+        return self.ard
 
     def _chol_size(self) -> int:
         cov = self.covariance
@@ -146,8 +155,10 @@ class RBFReward(nn.Module):
     @staticmethod
     def variables_from(params: RBFParams) -> dict[str, dict[str, Any]]:
         """Variables dict ``{"params": ..., "constants": ...}`` from ``params``."""
+        metric = ("log_scales",) if has_ard(params) else ()
         return {
-            "params": {name: jnp.asarray(getattr(params, name)) for name in _TRAINABLE},
+            "params": {name: jnp.asarray(getattr(params, name))
+                       for name in _TRAINABLE + metric},
             "constants": {
                 "bias": jnp.asarray(params.bias),
                 "mask": jnp.asarray(params.mask),
@@ -165,7 +176,8 @@ class RBFReward(nn.Module):
         """A module sized for ``params`` and its variables dict."""
         k_max, dim = jnp.shape(params.centres)
         shaped = jnp.shape(params.log_chol)[-1] > 0
-        return (cls(k_max=int(k_max), dim=int(dim), covariance=bool(shaped)),
+        return (cls(k_max=int(k_max), dim=int(dim), covariance=bool(shaped),
+                    ard=has_ard(params)),
                 cls.variables_from(params))
 
     @staticmethod
@@ -182,6 +194,7 @@ class RBFReward(nn.Module):
             mask=c["mask"],
             standardiser=Standardiser(mean=c["mean"], std=c["std"],
                                       basis=c.get("basis")),
+            **({"log_scales": p["log_scales"]} if "log_scales" in p else {}),
         )
 
     def _defaults(self) -> dict[str, dict[str, Any]]:
@@ -198,6 +211,7 @@ class RBFReward(nn.Module):
                 outside=jnp.zeros(()),
                 mask=jnp.ones((k,)),
                 standardiser=Standardiser(mean=jnp.zeros((d,)), std=jnp.ones((d,))),
+                log_scales=jnp.zeros((d if self._ard() else 0,)),
             )
         )
 
@@ -216,14 +230,20 @@ class RBFReward(nn.Module):
             "mean": (self.dim,),
             "std": (self.dim,),
             "basis": (self.dim, self.dim),
+            "log_scales": (self.dim,),
         }
         values: dict[str, dict[str, Any]] = {"params": {}, "constants": {}}
         basis = ()  # a standardiser's basis: in init_params, or in the variables given
         if "basis" in defaults["constants"] or self.has_variable("constants", "basis"):
             basis = ("basis",)
             defaults["constants"].setdefault("basis", jnp.eye(self.dim))
-        for col, names in (("params", _TRAINABLE), ("constants", _CONSTANTS + basis)):
+        metric = ("log_scales",) if self._ard() else ()
+        for col, names in (("params", _TRAINABLE + metric),
+                           ("constants", _CONSTANTS + basis)):
             for name in names:
+                if name not in defaults[col]:
+                    raise ValueError(f"RBFReward(ard=True) needs init_params with a "
+                                     f"metric (with_ard), or none; {name} is missing")
                 init = defaults[col][name]
                 if init.shape != shapes[name]:
                     raise ValueError(

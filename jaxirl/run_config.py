@@ -47,6 +47,7 @@ class RunConfig:
     action_cost: bool = False  # rbf and poly: a learned quadratic cost of the action too
     outside: bool | None = None  # rbf: a learned weight on lying outside every kernel
     # (default: where there are no absorbing states; jaxirl.families.rbf)
+    ard: bool = False  # rbf: a learned metric over the coordinates (families.rbf)
     epochs: int | None = None  # the most IRL epochs (fewer on a plateau)
     fresh_epochs: int | None = None  # the most of a fresh policy's and a control's
     min_epochs: int | None = None  # the fewest of either

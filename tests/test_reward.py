@@ -370,10 +370,10 @@ def test_a_basis_is_applied_saved_and_loaded(maker, tmp_path) -> None:
 
 
 def test_a_reward_saved_before_the_basis_loads_and_saves_its_bytes(tmp_path) -> None:
-    """A reward file written before ``Standardiser.basis`` and ``RBFParams.outside``
-    existed (a standardiser of two fields, no outside weight) restores (the outside
-    weight 0), and saving the restored reward writes the same bytes; a learned outside
-    weight is saved and restored."""
+    """A reward file written before ``Standardiser.basis``, ``RBFParams.outside`` and
+    ``RBFParams.log_scales`` existed (a standardiser of two fields, no outside weight,
+    no metric) restores (the outside weight 0, no metric), and saving the restored
+    reward writes the same bytes; a learned outside weight is saved and restored."""
     from flax import serialization
 
     from jaxirl import checkpoint
@@ -383,7 +383,7 @@ def test_a_reward_saved_before_the_basis_loads_and_saves_its_bytes(tmp_path) -> 
     assert float(checkpoint.load_reward_params(tmp_path).outside) == pytest.approx(-0.4)
     p = learned._replace(outside=jnp.zeros_like(learned.outside))
     state = {f: np.asarray(getattr(p, f)) for f in p._fields
-             if f not in ("standardiser", "outside")}
+             if f not in ("standardiser", "outside", "log_scales")}
     state["standardiser"] = {"mean": np.asarray(p.standardiser.mean),
                              "std": np.asarray(p.standardiser.std)}
     old = serialization.msgpack_serialize(state, in_place=True)
@@ -391,6 +391,7 @@ def test_a_reward_saved_before_the_basis_loads_and_saves_its_bytes(tmp_path) -> 
     (tmp_path / checkpoint.REWARD_FILE).write_bytes(old)
     back = checkpoint.load_reward_params(tmp_path)
     assert back.standardiser.basis is None and float(back.outside) == 0.0
+    assert back.log_scales.shape == (0,)
     s = _states(5)
     np.testing.assert_allclose(reward(back, s), reward(p, s), rtol=1e-6)
     assert checkpoint.to_bytes(back) == old

@@ -180,6 +180,7 @@ BAD_INPUTS = [
     ("env", "unknown environment 'NoSuchEnv-v0'"),
     ("coverage", "--coverage must be a finite number >= 0"),
     ("fresh", "--fresh-epochs must be >= 1"),
+    ("ard", "--ard learns the metric with the widths: it needs --width-method learned"),
 ]
 
 
@@ -200,6 +201,8 @@ def _bad_args(case, demo_file, tmp_path) -> list[str]:
         args += ["--coverage", "-1"]
     elif case == "fresh":
         args += ["--fresh-epochs", "0"]
+    elif case == "ard":
+        args += ["--ard", "--width-method", "cluster"]
     return args
 
 

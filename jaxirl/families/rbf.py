@@ -17,14 +17,23 @@ falls while the policy's states lie further from the kernels than the expert's. 
 absorbing states it stays 0 by default: the learned constant already prices leaving
 (by ending the episode), and the two together paid a policy to end its episodes or
 never explore (MountainCar-v0, whose expert ends its episodes at the goal).
+
+``log_scales`` (``[d]``, or ``[0]``: none) is a metric every kernel shares: the
+standardised coordinate ``j`` is divided by ``exp(log_scales_j)`` before any distance
+is taken (automatic relevance determination). Learned with the centres and widths by
+the same gradient (``with_ard``; ``--ard``), a coordinate along which the expert and the
+policy differ shrinks and one along which both spread alike (a joint angle when the
+reward is the fingertip's distance to a target) stretches, so that the kernels become
+functions of the coordinates the demonstrations single out.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxirl.checks import is_int
 from jaxirl.families.base import RewardFamily, standardised_rows
@@ -49,6 +58,9 @@ class RBFParams(NamedTuple):
         mask: ``[K_max]`` 1 for live centres, 0 for padding.
         standardiser: expert :class:`~jaxirl.features.Standardiser`
             (``mean [d]``, ``std [d]``).
+        log_scales: ``[d]`` log scales of the standardised coordinates, shared by
+            every kernel (``with_ard``; clamped to ``+- ARD_LOG_RANGE``), or ``[0]``
+            (the default): none.
     """
 
     centres: jax.Array
@@ -59,6 +71,24 @@ class RBFParams(NamedTuple):
     outside: jax.Array
     mask: jax.Array
     standardiser: Standardiser
+    log_scales: Any = np.zeros((0,), np.float32)
+
+
+# A coordinate's scale stays within 1/20 and 20 times the standardised unit: as far as
+# the expert geometry stretches what no action moves (jaxirl.geometry).
+ARD_LOG_RANGE = float(np.log(20.0))
+
+
+def with_ard(params: RBFParams) -> RBFParams:
+    """``params`` with a learned metric over the standardised coordinates, all scales
+    1 (the same reward)."""
+    d = jnp.shape(params.centres)[-1]
+    return params._replace(log_scales=jnp.zeros((d,), jnp.float32))
+
+
+def has_ard(params: RBFParams) -> bool:
+    """Whether ``params`` carry a learned metric (``with_ard``)."""
+    return bool(jnp.shape(params.log_scales)[-1])
 
 
 def features(params: RBFParams, states: jax.Array) -> jax.Array:
@@ -69,9 +99,13 @@ def features(params: RBFParams, states: jax.Array) -> jax.Array:
             f"RBFParams inconsistent: centres {jnp.shape(params.centres)} but "
             f"standardiser has d={z.shape[-1]}"
         )
+    centres = params.centres
+    if has_ard(params):
+        inv = jnp.exp(-jnp.clip(params.log_scales, -ARD_LOG_RANGE, ARD_LOG_RANGE))
+        z, centres = z * inv, centres * inv
     phi = jax.vmap(
         lambda zi: rbf_features(
-            zi, params.centres, params.log_widths, params.log_chol, params.mask
+            zi, centres, params.log_widths, params.log_chol, params.mask
         )
     )(z)
     return phi.reshape(lead + phi.shape[-1:])
@@ -151,38 +185,53 @@ def _labels(params: RBFParams) -> RBFParams:
         outside="weights",
         mask="frozen",
         standardiser=jax.tree.map(lambda _: "frozen", params.standardiser),
+        log_scales="shape",
     )
 
 
 def _mask_grads(grads: RBFParams, hp) -> RBFParams:
-    """Widths move only with ``hp.width_mask``, centres only with ``hp.centre_mask``,
-    the bias only with ``hp.absorbing``, the outside weight only with ``hp.outside``."""
-    return grads._replace(
+    """Widths and the metric move only with ``hp.width_mask``, centres only with
+    ``hp.centre_mask``, the bias only with ``hp.absorbing``, the outside weight only with
+    ``hp.outside``."""
+    grads = grads._replace(
         log_widths=grads.log_widths * hp.width_mask,
         centres=grads.centres * hp.centre_mask,
         bias=grads.bias * hp.absorbing,
         outside=grads.outside * hp.outside,
     )
+    if has_ard(grads):
+        grads = grads._replace(log_scales=grads.log_scales * hp.width_mask)
+    return grads
 
 
 def _penalties(params: RBFParams, init: RBFParams, hp):
-    """``l2 ||w||^2`` and ``width_reg ||log sigma - log sigma_0||^2`` (live slots)."""
+    """``l2 ||w||^2`` and ``width_reg (||log sigma - log sigma_0||^2 + ||log s||^2)``
+    (live slots; ``log s`` the metric's scales, none without one)."""
     dev = (params.log_widths - init.log_widths) * params.mask
-    return (hp.l2 * jnp.sum(params.weights**2), hp.width_reg * jnp.sum(dev**2))
+    widths = jnp.sum(dev**2)
+    if has_ard(params):
+        widths = widths + jnp.sum(params.log_scales**2)
+    return (hp.l2 * jnp.sum(params.weights**2), hp.width_reg * widths)
 
 
 def _project(params: RBFParams, init: RBFParams, hp) -> RBFParams:
-    """Log widths stay within ``log sigma_0 +- hp.log_width_range``."""
+    """Log widths stay within ``log sigma_0 +- hp.log_width_range``, the metric's log
+    scales within ``+- ARD_LOG_RANGE``."""
     lo = init.log_widths - hp.log_width_range
     hi = init.log_widths + hp.log_width_range
-    return params._replace(log_widths=jnp.clip(params.log_widths, lo, hi))
+    params = params._replace(log_widths=jnp.clip(params.log_widths, lo, hi))
+    if has_ard(params):
+        params = params._replace(
+            log_scales=jnp.clip(params.log_scales, -ARD_LOG_RANGE, ARD_LOG_RANGE))
+    return params
 
 
 def _meta(params: RBFParams) -> dict:
     k_max, d = jnp.shape(params.centres)
     return {"state_dim": int(d), "k_max": int(k_max),
             "covariance": int(jnp.shape(params.log_chol)[-1] > 0),
-            **basis_meta(params.standardiser)}
+            **basis_meta(params.standardiser),
+            **({"ard": 1} if has_ard(params) else {})}
 
 
 def _template(meta: dict) -> RBFParams:
@@ -197,6 +246,7 @@ def _template(meta: dict) -> RBFParams:
         outside=jnp.zeros((), f32),
         mask=jnp.zeros((k,), f32),
         standardiser=template_standardiser(meta, d),
+        log_scales=jnp.zeros((d if meta.get("ard") else 0,), f32),
     )
 
 

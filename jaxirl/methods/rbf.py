@@ -20,6 +20,7 @@ from jaxirl import bandit, checks, checkpoint, distributed, outputs, pipeline, s
 from jaxirl import widths
 from jaxirl.errors import UserError
 from jaxirl.families import RBF
+from jaxirl.families.rbf import with_ard
 from jaxirl.geometry import GEOMETRIES
 from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
 from jaxirl.methods.poly import GAP
@@ -43,6 +44,9 @@ def check(cfg, data=None, sweep=None) -> None:
     if cfg.geometry not in GEOMETRIES:
         raise UserError(f"unknown geometry {cfg.geometry!r}; valid: "
                         f"{', '.join(GEOMETRIES)}")
+    if cfg.ard and sweep is None and cfg.width_method != "learned":
+        raise UserError(f"--ard learns the metric with the widths: it needs "
+                        f"--width-method learned, not {cfg.width_method}")
     check_counts(cfg, extra=("bandit_trials",))
     if data is None:
         return
@@ -68,6 +72,11 @@ def _choose_k(cfg, fit_obs, timings, units) -> tuple[int, str, float | None]:
     return int(res.best_k), "bandit", float(res.best_mean)
 
 
+def _metric(cfg, params):
+    """``params`` with a learned metric where ``cfg.ard`` asks for one."""
+    return with_ard(params) if cfg.ard else params
+
+
 def setup(cfg, data, seeds=None) -> Setup:
     """One run's RBF state: K, centres and widths on the supported expert states."""
     if seeds is not None:
@@ -79,7 +88,7 @@ def setup(cfg, data, seeds=None) -> Setup:
     init = widths.init_rbf_info(
         data.fit_obs, k, cfg.width_method, cfg.seed, coverage=cfg.coverage,
         standardiser=units)
-    family, params = pipeline.reward_model(cfg, RBF, init.params, data)
+    family, params = pipeline.reward_model(cfg, RBF, _metric(cfg, init.params), data)
     machine = pipeline.make_machine(cfg, family)
     hp = pipeline.run_hparams(cfg, cfg.width_method == "learned")
     state = machine.init(run_keys(cfg.seed).irl, params, hp)
@@ -115,9 +124,9 @@ def _init_states(scfg, machine, data, std):
     return stack([
         machine.init(
             run_keys(seed).irl,
-            pipeline.reward_model(rc, RBF, widths.init_rbf(
+            pipeline.reward_model(rc, RBF, _metric(rc, widths.init_rbf(
                 data.fit_obs, k, method, seed, k_max=k_max, coverage=rc.coverage,
-                standardiser=std, covariance=shaped), data)[1],
+                standardiser=std, covariance=shaped)), data)[1],
             pipeline.run_hparams(rc, method == "learned"),
         )
         for method, k, seed in configurations(scfg)
