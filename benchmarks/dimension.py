@@ -1,6 +1,7 @@
-"""How the learned reward scales with the state's dimension: ``reach/d<d>[-r<r>]``.
+"""How the learned reward scales with the state's dimension: ``reach/d<d>[-r<r>]``
+and ``goal/d<d>[-rel][-cost]``.
 
-    python benchmarks/dimension.py [--dims 4,8,16,32,64] [--relevant all,2]
+    python benchmarks/dimension.py [--dims 4,8,16,32,64] [--relevant all,2,goal,goal-rel]
         [--methods rbf,rbf-relevance,poly,airl,gail,bc,nearest,pwil] [--seeds 0,1,2]
         [--eval-episodes 100] [--out runs/dimension] [--json FILE] [--cost-dims ...]
         [--update]
@@ -8,7 +9,10 @@
 Two variants of the goal-reaching family (``envs/reach.py``): ``all``, every coordinate
 controlled and rewarded (``reach/d<d>``), and ``r``, ``r`` relevant coordinates among
 ``d - r`` distractors that are random at reset, fixed in an episode and ignored by the
-reward (``reach/d<d>-r<r>``). Each (d, variant, method, seed) is one
+reward (``reach/d<d>-r<r>``); and the goal family (``envs/goal.py``), a target drawn
+anew every episode: ``goal`` (the point and the target observed, ``goal/d<d>``),
+``goal-rel`` (their difference observed too), ``goal-cost`` and ``goal-rel-cost`` (the
+true reward charges for the action). Each (d, variant, method, seed) is one
 ``python -m jaxirl.train --demonstrator scripted`` run (the optimal controller's
 demonstrations, as many as the task's settings say; finished runs under ``--out``
 are reused), scored by its
@@ -60,8 +64,20 @@ METHODS = {  # name -> jaxirl.train arguments
 }
 
 
+GOAL_VARIANTS = ("goal", "goal-rel", "goal-cost", "goal-rel-cost")
+
+
 def env_name(d: int, relevant: str) -> str:
+    """The environment of variant ``relevant`` (``all``, a number of relevant
+    coordinates, or ``goal[-rel][-cost]``) in ``d`` dimensions."""
+    if relevant.startswith("goal"):
+        return f"goal/d{d}{relevant[len('goal'):]}"
     return f"reach/d{d}" if relevant == "all" else f"reach/d{d}-r{relevant}"
+
+
+def applies(d: int, relevant: str) -> bool:
+    """Whether the variant exists in ``d`` dimensions (``r`` relevant need ``d > r``)."""
+    return not relevant.isdigit() or int(relevant) < d
 
 
 def run_one(out: str, env: str, method: str, seed: int, episodes: int) -> dict:
@@ -139,7 +155,8 @@ def plot(results: list[dict], costs: dict, path: str) -> None:
         ax.set_xscale("log", base=2)
         ax.set_ylim(-0.2, 1.05)
         ax.set_xlabel("state dimension d")
-        ax.set_title("every coordinate relevant" if v == "all" else f"{v} relevant of d")
+        ax.set_title("every coordinate relevant" if v == "all" else
+                     f"{v}/d<d>" if v.startswith("goal") else f"{v} relevant of d")
     axes[0].set_ylabel("normalised return, fresh policy")
     axes[0].legend(fontsize=7)
     if costs:
@@ -159,7 +176,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--dims", default="4,8,16,32,64")
     p.add_argument("--relevant", default="all,2",
-                   help="variants: 'all' and/or numbers of relevant coordinates")
+                   help="variants: 'all' and/or numbers of relevant coordinates "
+                   "(reach), goal, goal-rel, goal-cost, goal-rel-cost (goal)")
     p.add_argument("--methods", default=",".join(METHODS))
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--eval-episodes", type=int, default=100)
@@ -177,6 +195,11 @@ def main(argv=None) -> int:
     variants = [v for v in a.relevant.split(",") if v]
     methods = [m for m in a.methods.split(",") if m]
     seeds = [int(s) for s in a.seeds.split(",") if s]
+    bad = [v for v in variants if not (v == "all" or v.isdigit() or v in GOAL_VARIANTS)]
+    if bad:
+        print(f"error: unknown variants {', '.join(bad)}; known: all, a number of "
+              f"relevant coordinates, {', '.join(GOAL_VARIANTS)}", file=sys.stderr)
+        return 2
     unknown = sorted(set(methods) - set(METHODS))
     if unknown:
         print(f"error: unknown methods {', '.join(unknown)}; known: {', '.join(METHODS)}",
@@ -185,7 +208,7 @@ def main(argv=None) -> int:
     results = []
     for v in variants:
         for d in dims:
-            if v != "all" and int(v) >= d:
+            if not applies(d, v):
                 continue
             env = env_name(d, v)
             for m in methods:

@@ -340,7 +340,7 @@ def dimension_page(src: Source, page_dir: str) -> str:
                                      ("random_control", None),
                                      ("poly_baseline", None))])
     text = (
-        "## Higher dimensions (reach)\n\n"
+        "## Higher dimensions (reach, goal)\n\n"
         "The scored policy's normalised return per state dimension and method (mean "
         "± std over seeds, the IQM with its 95% stratified bootstrap interval, worst "
         "seed), and beside it the means of the controls and of the polynomial "

@@ -33,3 +33,20 @@ def test_the_default_learns_a_reward_among_distractors(tmp_path) -> None:
     assert row["worst"] >= 0.85
     assert row["bias_control"] < 0.5
     assert rec["epoch_cost_s"] == {} and rec["commit"] and rec["command"]
+
+
+def test_the_variants_name_reach_and_goal_tasks(tmp_path, capsys) -> None:
+    saved = list(sys.path)
+    sys.path.insert(0, ROOT)
+    try:
+        from benchmarks import dimension  # it sets sys.path[0] itself, as a script
+    finally:
+        sys.path[:] = saved
+    assert dimension.env_name(8, "all") == "reach/d8"
+    assert dimension.env_name(8, "2") == "reach/d8-r2"
+    assert dimension.env_name(4, "goal") == "goal/d4"
+    assert dimension.env_name(4, "goal-rel-cost") == "goal/d4-rel-cost"
+    assert dimension.applies(4, "goal") and not dimension.applies(2, "2")
+    assert dimension.main(["--relevant", "goal-abs", "--out", str(tmp_path / "runs")]) == 2
+    assert capsys.readouterr().err.startswith("error: unknown variants goal-abs")
+    assert not (tmp_path / "runs").exists()
