@@ -61,7 +61,9 @@ _PPO = {
 }
 # The locomotion experts (seals-brax/*): PPO as brax trains these bodies (thousands
 # of environments in short unrolls, many minibatches, discount 0.97, learning rate
-# 3e-4, a reward scale of 10), about 10M steps; not yet shown to make an expert.
+# 3e-4, a reward scale of 10), about 10M steps. Not an expert yet: on hopper the
+# greedy return after 9.8M steps is 886, where standing still earns about 1,000
+# (benchmarks/locomotion_expert.py; CHANGELOG.md).
 _LOCOMOTION_PPO = dict(
     num_envs=2048, num_steps=20, num_updates=240, update_epochs=8, num_minibatches=32,
     gamma=0.97, gae_lambda=0.95, clip_eps=0.3, ent_coef=1e-3, lr=3e-4,
