@@ -17,10 +17,11 @@ from envs.gymnasium_adapter import run_episodes
 from jaxirl import demos, distributed, sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# The smallest sweep of tests/test_sweep.py: 2 methods x 2 K x 2 seeds, 2 epochs.
+# The smallest sweep of tests/test_sweep.py: 2 methods x 2 K x 2 seeds, 2 epochs,
+# without the controls (what is compared is how the processes split the work).
 SMALL = ["--env", "CartPole-v1", "--k", "2,3", "--width-methods", "cluster,learned",
          "--seeds", "2", "--epochs", "2", "--ppo-updates", "3", "--eval-episodes", "2",
-         "--no-baseline", "--quiet"]
+         "--no-baseline", "--no-controls", "--quiet"]
 
 
 # ------------------------------------------------------------- user mistakes

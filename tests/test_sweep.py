@@ -158,7 +158,9 @@ def test_four_cpu_devices_give_the_same_numbers(small_sweep, demo_file, tmp_path
         "from jaxirl.families import RBF\n"
         "from jaxirl.run_config import RunConfig\n"
         "assert len(jax.devices()) == 4, jax.devices()\n"
-        f"rc = RunConfig(env='CartPole-v1', demos={demo_file!r}, out='unused', **{SETTINGS!r}).resolved()\n"
+        # the gaps do not depend on the controls: the child skips them
+        f"rc = RunConfig(env='CartPole-v1', demos={demo_file!r}, out='unused', "
+        f"**{dict(SETTINGS, controls=False)!r}).resolved()\n"
         f"cfg = runs.SweepConfig(run=rc, ks=(2, 3), width_methods=('cluster', 'learned'),"
         f" seeds=2, out={str(tmp_path)!r})\n"
         "r = runs.sweep(cfg, progress=False)\n"
