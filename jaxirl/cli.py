@@ -73,7 +73,7 @@ def _task_arguments(a) -> None:
       "1 - max_k phi_k; see jaxirl.families.rbf), so that leaving the expert's states "
       "earns what the demonstrations say of it rather than the bias. Default: on "
       "where there are no absorbing states (--absorbing: there the learned constant "
-      "prices leaving, by ending the episode)")
+      "prices leaving, by ending the episode; with --hold-ends there are none)")
     a("--ard", action=argparse.BooleanOptionalAction, default=False,
       help="rbf: learn a metric every kernel shares, one scale a standardised "
       "coordinate (automatic relevance determination; see jaxirl.families.rbf), with "
@@ -115,7 +115,13 @@ def _budget_arguments(a) -> None:
       help="treat an episode's termination as entering an absorbing state for the "
       "rest of the rollout's horizon and learn the reward's constant from it (DAC; "
       "see jaxirl.losses). Default: on where the environment's episodes can "
-      "terminate (its spec's `terminates`)")
+      "terminate (its spec's `terminates`) and --hold-ends is off")
+    a("--hold-ends", action=argparse.BooleanOptionalAction, default=None,
+      help="rbf, poly, nearest: a terminated episode holds its last state for the rest "
+      "of the horizon, as seals' AbsorbAfterDoneWrapper does: both sides' feature "
+      "means count it once a step left, and the policy is paid the reward there every "
+      "step after (see jaxirl.losses). Default: on where the environment's episodes "
+      "can terminate, unless --absorbing")
     a("--seed", type=int, default=0, help="seed of everything (same seed, same numbers)")
     a("--eval-episodes", type=int, default=100, help="episodes per evaluation")
     a("--no-controls", dest="controls", action="store_false",

@@ -26,12 +26,18 @@ class StaticConfig:
       rollout_envs: environments ``B`` of each epoch's evaluation rollout.
       rollout_steps: steps ``T`` of that rollout, from fresh resets; only each env's
         first episode counts (matching demonstrations, which start at reset).
+      hold_ends: an episode that terminates holds its last state for the rest of
+        the horizon, as seals' ``AbsorbAfterDoneWrapper`` does: both sides' feature
+        means count that state once a step left of the rollout's ``T``, and PPO's
+        terminal value is the reward there, paid every step after
+        (``jaxirl.losses``). False: an episode's end is its last state.
     """
 
     env_name: str
     ppo: ppo.PPOConfig
     rollout_envs: int = 32
     rollout_steps: int = 200
+    hold_ends: bool = False
 
     def __post_init__(self):
         if self.rollout_envs < 1 or self.rollout_steps < 1:

@@ -146,6 +146,19 @@ def live_fraction(demos: Demonstrations, horizon: int) -> float:
     return float(lengths.sum() / max(lengths.sum() + absorbed.sum(), 1.0))
 
 
+def held_ends(demos: Demonstrations, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(ends [E, d] float32, held [E] float32)``: the last state of each episode that
+    terminated before ``horizon`` transitions, and the steps it is held for to the
+    horizon (``horizon - T_i``; ``jaxirl.config.StaticConfig.hold_ends``). Empty when
+    none did."""
+    lengths = demos.episode_lengths
+    ends = np.cumsum(lengths) - 1
+    last = ends + np.arange(1, len(lengths) + 1)  # T_i + 1 observations an episode
+    held = demos.terminations[ends] & (lengths < horizon)
+    return (demos.observations[last[held]].astype(np.float32),
+            (horizon - lengths[held]).astype(np.float32))
+
+
 def supported_states(
     demos: Demonstrations, margin: float = 2.0, min_episodes: int = 3
 ) -> np.ndarray:

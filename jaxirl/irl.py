@@ -71,11 +71,16 @@ class Expert(NamedTuple):
         (``jaxirl.demos.live_fraction``); read only with ``Hparams.absorbing``.
       actions: ``[N, ...]`` the expert's actions in those states, or None; read only
         by a reward of states and actions (``RewardFamily.inputs``).
+      ends: ``[E, d]`` the states the terminated demonstrations end in, or None
+        (none terminated); read only with ``StaticConfig.hold_ends``.
+      held: ``[E]`` the steps each of ``ends`` is held for, to the IRL horizon.
     """
 
     obs: jax.Array
     live: jax.Array
     actions: jax.Array | None = None
+    ends: jax.Array | None = None
+    held: jax.Array | None = None
 
 
 def as_expert(expert) -> Expert:
@@ -84,6 +89,35 @@ def as_expert(expert) -> Expert:
     if isinstance(expert, Expert):
         return expert
     return Expert(jnp.asarray(expert), jnp.ones((), jnp.float32))
+
+
+def _no_action(actions):
+    """Zero actions like ``actions`` (a held state is not acted in), or None."""
+    return None if actions is None else jnp.zeros_like(actions)
+
+
+def expert_held(family: RewardFamily, expert: Expert):
+    """``(inputs [N + E, ...], weights [N + E])``: the expert's states, then each
+    terminated demonstration's last state counted once a step it is held for."""
+    x = family.inputs(expert.obs, expert.actions)
+    ones = jnp.ones(x.shape[:1], jnp.float32)
+    if expert.ends is None:
+        return x, ones
+    ends = family.inputs(expert.ends, None if expert.actions is None
+                         else _no_action(expert.actions[: expert.ends.shape[0]]))
+    return jnp.concatenate([x, ends]), jnp.concatenate([ones, expert.held])
+
+
+def policy_held(family: RewardFamily, traj, weights: jax.Array):
+    """``(inputs [2T, B, ...], weights [2T, B])``: the rollout's first episodes,
+    then the state each terminated one ended in, counted once a step left of the
+    rollout's ``T`` (``StaticConfig.hold_ends``)."""
+    t = weights.shape[0]
+    left = (t - 1.0 - jnp.arange(t, dtype=jnp.float32))[:, None]
+    held = traj.done * weights * left
+    x = family.inputs(traj.obs, traj.action)
+    ends = family.inputs(traj.next_obs, _no_action(traj.action))
+    return jnp.concatenate([x, ends]), jnp.concatenate([weights, held])
 
 
 def frozen(hp: Hparams) -> Hparams:
@@ -133,6 +167,7 @@ def update_reward(
     policy_weights: jax.Array,
     expert_live: jax.Array = 1.0,
     policy_live: jax.Array = 1.0,
+    expert_weights: jax.Array | None = None,
 ) -> tuple[RewardParams, Any, jax.Array]:
     """One optax step on the feature-matching loss, rollouts held fixed.
 
@@ -144,6 +179,7 @@ def update_reward(
       hp: hyperparameters (``width_mask``/``centre_mask`` gate the shape updates).
       expert_obs: ``[N, d]``; policy_obs: ``[T, B, d]``; policy_weights: ``[T, B]``.
       expert_live, policy_live: each side's live fraction (``jaxirl.losses``).
+      expert_weights: ``[N]`` what each expert state counts (None: 1 each).
 
     Returns:
       ``(params, opt_state, loss)``, the new params projected by ``family.project``
@@ -152,7 +188,7 @@ def update_reward(
     loss, grads = jax.value_and_grad(
         lambda p: compute_feature_matching_loss(
             family, p, init_params, hp, expert_obs, policy_obs, policy_weights,
-            expert_live, policy_live,
+            expert_live, policy_live, expert_weights,
         )
     )(params)
     tx = make_optimizer(family, params, hp)
@@ -210,7 +246,8 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
       ``report`` (RBF: ``widths [K_max]``).
     """
     ppo_init, ppo_train = ppo.make_ppo(cfg.env_name, cfg.ppo, reward_fn=family.reward,
-                                       reward_inputs=family.inputs)
+                                       reward_inputs=family.inputs,
+                                       hold_ends=cfg.hold_ends)
     roll = ppo.make_rollout(cfg.env_name, cfg.ppo, cfg.rollout_envs, cfg.rollout_steps)
 
     def init(key: PRNGKey, reward_params: RewardParams, hp: Hparams,
@@ -229,19 +266,23 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
     def step(state: IRLState, expert) -> tuple[IRLState, dict]:
         hp, params = state.hparams, state.reward_params
         expert = as_expert(expert)
-        expert_obs = family.inputs(expert.obs, expert.actions)
+        expert_obs, expert_w = family.inputs(expert.obs, expert.actions), None
+        if cfg.hold_ends:
+            expert_obs, expert_w = expert_held(family, expert)
         expert_live = jnp.where(hp.absorbing > 0, expert.live, 1.0)
         key, k_roll = jax.random.split(state.key)
         ppo_state, ppo_metrics = ppo_train(state.ppo_state, params)
         traj = jax.lax.stop_gradient(roll(ppo_state, k_roll))
         weights = first_episode_weights(traj)
         policy_live = policy_live_fraction(traj, weights, hp)
-        policy_obs = family.inputs(traj.obs, traj.action)
+        policy_obs, policy_w = family.inputs(traj.obs, traj.action), weights
+        if cfg.hold_ends:
+            policy_obs, policy_w = policy_held(family, traj, weights)
         mu_e, mu_p = feature_expectations(family, params, expert_obs, policy_obs,
-                                          weights)
+                                          policy_w, expert_w)
         new, opt_state, loss = update_reward(
             family, params, state.opt_state, state.init_reward_params, hp, expert_obs,
-            policy_obs, weights, expert_live, policy_live,
+            policy_obs, policy_w, expert_live, policy_live, expert_w,
         )
         # with absorbing states the live fraction is one more feature (the bias's)
         gap = jnp.linalg.norm(mu_e - mu_p)
@@ -249,7 +290,7 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
         metrics = dict(
             gap=gap, live=policy_live, loss=loss,
             rollout_return=first_episodes_return(traj, weights),
-            reward_return=_reward_return(family, params, policy_obs, weights),
+            reward_return=_reward_return(family, params, policy_obs, policy_w),
             ppo_return=ppo_metrics["episode_return"][-1],
             lr=hp.lr * hp.lr_decay ** state.epoch.astype(jnp.float32),
             reward_params=new,

@@ -30,6 +30,15 @@ whole horizon) shrinks the expert's features where its episodes are short: on a 
 that ends at the goal every state weight then turned negative, and the best place
 under the reward was away from every expert state. Without terminations ``live`` is
 exactly 1 and the term is 0.
+
+With ``StaticConfig.hold_ends`` (the default where episodes terminate; seals'
+``AbsorbAfterDoneWrapper``) a terminated episode instead holds its last state for the
+rest of ``H``: each side's means count that state once a step left (``weights`` on
+it), the constant learns nothing (both sides spend all ``H`` steps somewhere), and the
+policy is paid the reward of that state every step after (its terminal value in PPO,
+``jaxirl.ppo``). On a task that ends at the goal the expert's means then sit mostly at
+the goal, where its episodes end, rather than on the way there; on one that ends in
+failure the policy's sit where it failed.
 """
 
 from __future__ import annotations
@@ -44,6 +53,11 @@ def weighted_mean(x: jax.Array, weights: jax.Array) -> jax.Array:
     """Mean of ``x [..., F]`` over its leading axes with ``weights [...]``."""
     w = weights.reshape(weights.shape + (1,) * (x.ndim - weights.ndim))
     return (x * w).sum(tuple(range(weights.ndim))) / jnp.maximum(weights.sum(), 1.0)
+
+
+def _mean(x: jax.Array, weights: jax.Array | None) -> jax.Array:
+    """``x [N, F]``'s mean over its rows, weighted where ``weights`` is given."""
+    return x.mean(0) if weights is None else weighted_mean(x, weights)
 
 
 def live_fraction(lengths: jax.Array, terminated: jax.Array, horizon) -> jax.Array:
@@ -75,6 +89,7 @@ def compute_feature_matching_loss(
     policy_weights: jax.Array,
     expert_live: jax.Array = 1.0,
     policy_live: jax.Array = 1.0,
+    expert_weights: jax.Array | None = None,
 ) -> jax.Array:
     """``L(theta)`` above: the family's penalties added to the reward gap.
 
@@ -88,6 +103,7 @@ def compute_feature_matching_loss(
       policy_weights: ``[T, B]`` 0/1, which rollout states count.
       expert_live, policy_live: ``[]`` each side's ``live_fraction`` (1: no absorbing
         states).
+      expert_weights: ``[N]`` what each expert state counts (None: 1 each).
 
     Returns:
       Scalar loss.
@@ -96,7 +112,9 @@ def compute_feature_matching_loss(
     r_policy = weighted_mean(
         family.reward(params, policy_obs)[..., None], policy_weights
     )[0]
-    r_expert = family.reward(params, expert_obs).mean()
+    r_expert = family.reward(params, expert_obs)
+    r_expert = (r_expert.mean() if expert_weights is None
+                else weighted_mean(r_expert[..., None], expert_weights)[0])
     # each side's state distribution, and apart from it how long each side lives
     loss = (r_policy - r_expert
             + (policy_live - expert_live) * family.offset(params))
@@ -111,8 +129,10 @@ def feature_expectations(
     expert_obs: jax.Array,
     policy_obs: jax.Array,
     policy_weights: jax.Array,
+    expert_weights: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
-    """``(mu_expert [F], mu_policy [F])`` (masked RBF slots zero)."""
-    mu_e = family.features(params, expert_obs).mean(0)
+    """``(mu_expert [F], mu_policy [F])`` (masked RBF slots zero; ``expert_weights``
+    ``[N]`` what each expert state counts, None: 1 each)."""
+    mu_e = _mean(family.features(params, expert_obs), expert_weights)
     mu_p = weighted_mean(family.features(params, policy_obs), policy_weights)
     return mu_e, mu_p

@@ -61,7 +61,10 @@ class RunConfig:
     width_lr: float = 0.05
     width_reg: float = 0.1
     learn_centres: bool = False
-    absorbing: bool | None = None  # default: whether the environment's episodes terminate
+    absorbing: bool | None = None  # default: where episodes terminate and are not held
+    hold_ends: bool | None = None  # a terminated episode holds its last state (config.
+    # StaticConfig.hold_ends); default: where episodes terminate, for the methods
+    # that hold them (Method.holds_ends) unless absorbing is asked for
     seed: int = 0
     eval_episodes: int = 100
     controls: bool = True
@@ -89,11 +92,15 @@ class RunConfig:
             "min_epochs": d.min_epochs,
             "patience": d.patience,
             "ppo_updates": d.ppo_updates,
-            "absorbing": self.spec.terminates,
+            "hold_ends": (self.spec.terminates and method.holds_ends
+                          and self.absorbing is not True),
         }
         cfg = dataclasses.replace(
             self, **{k: v for k, v in fill.items() if getattr(self, k) is None},
         )
+        if cfg.absorbing is None:
+            cfg = dataclasses.replace(
+                cfg, absorbing=self.spec.terminates and not cfg.hold_ends)
         if cfg.outside is None:
             cfg = dataclasses.replace(cfg, outside=not cfg.absorbing)
         # the rate decays over the most updates a policy of the run can train

@@ -455,3 +455,17 @@ def test_bad_noise_options_are_one_line_errors(tmp_path, capsys, flag, value, ma
     assert main(argv) == 2
     assert match in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_held_ends_are_each_terminated_episodes_last_state_and_the_steps_left():
+    # lengths 3 and 5 truncated, 2 terminated: only the last episode's final
+    # observation is held, for the horizon's 10 - 2 steps; a horizon the terminated
+    # episode fills holds nothing.
+    eps = _episodes(lengths=(3, 5, 2))
+    demo = dm.from_episodes(eps, {"environment": "CartPole-v1", "seed": 3})
+    ends, held = dm.held_ends(demo, 10)
+    np.testing.assert_array_equal(ends, eps.observations[2][-1:])
+    np.testing.assert_array_equal(held, [8.0])
+    assert ends.dtype == held.dtype == np.float32
+    ends, held = dm.held_ends(demo, 2)
+    assert ends.shape == (0, 4) and held.shape == (0,)

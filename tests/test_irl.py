@@ -358,3 +358,70 @@ def test_absorbing_step_lowers_the_bias_when_the_expert_ends_sooner(machine, exp
     live = float(metrics["live"])
     assert live > 0.25
     np.testing.assert_allclose(float(new.reward_params.bias), 0.25 - live, rtol=1e-4)
+
+
+# ---------------------------------------------------------------- held ends
+def test_policy_held_counts_each_terminated_episodes_last_state_to_the_horizon():
+    # 2 envs, 6 steps: env 0 terminates at step 2 and its last state counts for the
+    # 3 steps left; env 1 is truncated at step 3 (nothing held) and what follows is
+    # not its first episode.
+    from types import SimpleNamespace
+
+    done = jnp.zeros((6, 2)).at[2, 0].set(1.0).at[5, 1].set(1.0)
+    trunc = jnp.zeros((6, 2)).at[3, 1].set(1.0)
+    obs = jnp.arange(12.0).reshape(6, 2, 1)
+    traj = SimpleNamespace(done=done, truncation=trunc, obs=obs, next_obs=obs + 100.0,
+                           action=jnp.zeros((6, 2, 1)))
+    w = irl.first_episode_weights(traj)
+    x, held = irl.policy_held(RBF, traj, w)
+    assert x.shape == (12, 2, 1) and held.shape == (12, 2)
+    np.testing.assert_array_equal(held[:6], w)
+    want = np.zeros((6, 2))
+    want[2, 0] = 3.0
+    np.testing.assert_array_equal(held[6:], want)
+    np.testing.assert_array_equal(x[6 + 2, 0], obs[2, 0] + 100.0)
+    # the weighted mean of a state's coordinate: the held state among the live ones
+    mean = float((x[..., 0] * held).sum() / held.sum())
+    np.testing.assert_allclose(mean, (0 + 2 + 4 + 3 * 104 + 1 + 3 + 5 + 7) / 10)
+
+
+def test_held_expert_ends_move_the_weights_toward_where_the_expert_ends(expert_obs):
+    # An expert whose episodes all end in the clump of its first state: holding
+    # those ends for the rest of the horizon raises that clump's kernel in the
+    # expert's means the most (and so its weight's step), the others fall.
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    ends = jnp.repeat(jnp.asarray(expert_obs[:1]), 10, 0)
+    home = int(jnp.argmax(RBF.features(params, ends[:1])[0]))
+    expert = irl.Expert(jnp.asarray(expert_obs), jnp.float32(1.0), None, ends,
+                        jnp.full((10,), 60.0))
+    x, w = irl.expert_held(RBF, expert)
+    assert x.shape == (610, 4) and float(w.sum()) == 600 + 600
+    mu_plain, _ = feature_expectations(RBF, params, jnp.asarray(expert_obs),
+                                       jnp.asarray(expert_obs)[None], jnp.ones((1, 600)))
+    mu_held, _ = feature_expectations(RBF, params, x, jnp.asarray(expert_obs)[None],
+                                      jnp.ones((1, 600)), w)
+    assert int(jnp.argmax(mu_held - mu_plain)) == home
+    assert float(mu_held[home]) > float(mu_plain[home]) + 0.2
+    assert np.all(np.delete(np.asarray(mu_held - mu_plain), home) < 0)
+
+
+def test_held_ends_step_jits_and_vmaps(expert_obs):
+    # StaticConfig.hold_ends: the step reads the expert's held ends and the rollouts'
+    # (CartPole's first policies drop the pole) and vmaps over seeds.
+    tiny = ppo.default_config(
+        ENV, warm_start=True, num_envs=4, num_steps=16, num_updates=2, num_minibatches=2
+    )
+    held_cfg = config.StaticConfig(env_name=ENV, ppo=tiny, rollout_envs=4,
+                                   rollout_steps=20, hold_ends=True)
+    m = irl.make_irl(held_cfg, RBF)
+    params = widths.init_rbf(expert_obs, 3, "cluster", seed=0)
+    hp = config.make_hparams(lr=1.0)
+    states = jax.vmap(lambda k: m.init(k, params, hp))(
+        jax.random.split(jax.random.key(0), 2))
+    ends = jnp.asarray(expert_obs[:3])
+    expert = irl.Expert(jnp.asarray(expert_obs), jnp.float32(1.0), None, ends,
+                        jnp.full((3,), 10.0))
+    new, metrics = jax.jit(jax.vmap(m.step, in_axes=(0, None)))(states, expert)
+    assert new.reward_params.weights.shape == (2, 3)
+    assert np.all(np.isfinite(np.asarray(metrics["gap"])))
+    assert float(metrics["live"][0]) == 1.0  # no absorbing state: nothing is "dead"

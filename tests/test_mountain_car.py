@@ -249,8 +249,9 @@ def test_bad_actions_raise():
 def test_absorbing_states_make_a_reward_that_reaches_the_goal(tmp_path):
     # MountainCarContinuous-v0 ends its episodes at the goal: plain feature matching
     # gives a reward a policy is paid to loiter for (-87 in 999 steps, README). With
-    # absorbing states (the default here) the expert's short episodes make the
-    # reward's constant negative, and the policy trained on it drives to the flag.
+    # absorbing states (--absorbing; the default holds the ends instead) the expert's
+    # short episodes make the reward's constant negative, and the policy trained on
+    # it drives to the flag.
     # (The fresh policy does too on seeds 1 and 2; on this seed, with four scripted
     # episodes, it finds a pocket of positive reward and loiters: CHANGELOG.)
     import json
@@ -260,7 +261,7 @@ def test_absorbing_states_make_a_reward_that_reaches_the_goal(tmp_path):
     out = tmp_path / "run"
     rc = train.main(["--env", "MountainCarContinuous-v0", "--demonstrator", "scripted",
                      "--expert-episodes", "4", "--cache-dir", str(tmp_path / "cache"),
-                     "--no-controls", "--no-baseline", "--eval-episodes", "20",
+                     "--absorbing", "--no-controls", "--no-baseline", "--eval-episodes", "20",
                      "--out", str(out), "--quiet"])
     assert rc == 0
     row = json.load(open(out / "table_row.json"))

@@ -300,6 +300,28 @@ def test_injected_reward_replaces_the_true_one():
     assert max(jax.tree.leaves(diffs)) > 1e-5, diffs
 
 
+def test_held_ends_pay_a_terminated_step_the_held_states_reward_for_ever():
+    # hold_ends: a terminated step earns its reward plus gamma / (1 - gamma) times the
+    # reward of the state it ended in. With a constant reward c every step then
+    # earns c or c / (1 - gamma), so the mean optimised reward of the first update
+    # (the same rollout: same key, same initial policy) rises by c gamma / (1 -
+    # gamma) a termination; CartPole-v1's first policies drop the pole, and over 64
+    # steps nothing is truncated, so every episode that ended terminated.
+    cfg = dataclasses.replace(TINY, num_steps=64)
+    const = lambda p, obs: jnp.full(obs.shape[:1], p)  # noqa: E731
+    metrics = {}
+    for hold in (False, True):
+        init, train = ppo.make_ppo("CartPole-v1", cfg, reward_fn=const, hold_ends=hold)
+        _, metrics[hold] = jax.jit(train)(init(jax.random.key(0)), jnp.float32(2.0))
+    ends = float(metrics[False]["episodes"][0])
+    assert ends > 0 and float(metrics[True]["episodes"][0]) == ends
+    steps = cfg.num_envs * cfg.num_steps
+    np.testing.assert_allclose(float(metrics[False]["reward"][0]), 2.0)
+    np.testing.assert_allclose(float(metrics[True]["reward"][0]),
+                               2.0 + 2.0 * cfg.gamma / (1 - cfg.gamma) * ends / steps,
+                               rtol=1e-5)
+
+
 def test_reward_sees_raw_pre_step_observations():
     # x^2 + theta^2 of raw CartPole states is small (resets are uniform(-0.05, 0.05)
     # and a random policy's episodes are short); on normalised inputs it would be O(1).

@@ -11,6 +11,7 @@ import pytest
 
 import envs  # registers the environments
 from jaxirl import task_settings as ts
+from jaxirl.errors import UserError
 from jaxirl.run_config import RunConfig
 from jaxirl.task_settings import (
     ACTIONS_PER_SCALE,
@@ -298,10 +299,29 @@ def test_the_policys_input_is_standardised_by_the_demonstrations():
                                               ("MountainCar-v0", True)])
 def test_the_outside_weight_learns_where_there_are_no_absorbing_states(name,
                                                                        terminates):
-    from jaxirl.pipeline import run_hparams
+    # Where episodes terminate, rbf holds their ends by default (no absorbing
+    # state), so the outside weight learns there too; --absorbing brings back the
+    # absorbing state, and with it the outside weight off.
+    from jaxirl.pipeline import run_hparams, shapes
 
     cfg = RunConfig(env=name).resolved()
-    assert cfg.absorbing is terminates and cfg.outside is not terminates
-    assert float(run_hparams(cfg, False).outside) == float(not terminates)
+    assert cfg.hold_ends is terminates and cfg.absorbing is False and cfg.outside
+    assert float(run_hparams(cfg, False).outside) == 1.0
+    assert shapes(cfg)[-1] is terminates
+    dac = RunConfig(env=name, absorbing=True).resolved()
+    assert dac.hold_ends is False and dac.outside is False
     for choice in (True, False):  # the flag chooses either way
         assert RunConfig(env=name, outside=choice).resolved().outside is choice
+
+
+def test_only_the_methods_that_hold_ends_hold_them_and_never_beside_absorbing():
+    from jaxirl.methods.base import check_counts, get_method
+
+    for method in ("rbf", "poly", "nearest", "gail", "airl", "bc", "pwil"):
+        cfg = RunConfig(env="CartPole-v1", method=method).resolved()
+        assert cfg.hold_ends is get_method(method).holds_ends, method
+        assert cfg.absorbing is not cfg.hold_ends, method
+    for bad, words in (({"hold_ends": True, "absorbing": True}, "choose one"),
+                       ({"hold_ends": True, "method": "gail"}, "does not hold")):
+        with pytest.raises(UserError, match=words):
+            check_counts(RunConfig(env="CartPole-v1", **bad).resolved())

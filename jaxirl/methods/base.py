@@ -86,6 +86,13 @@ def check_counts(cfg, data=None, sweep=None, extra: tuple[str, ...] = ()) -> Non
             raise UserError(f"--{name.replace('_', '-')} must be >= 1")
     if cfg.fresh_epochs is not None and int(cfg.fresh_epochs) < 1:
         raise UserError("--fresh-epochs must be >= 1")
+    if cfg.hold_ends and cfg.absorbing:
+        raise UserError("--hold-ends and --absorbing are two ways to end an episode "
+                        "(its last state held, or an absorbing state): choose one")
+    if cfg.hold_ends and not get_method(cfg.method).holds_ends:
+        held = ", ".join(m.name for m in _METHODS.values() if m.holds_ends)
+        raise UserError(f"--hold-ends: the {cfg.method} method does not hold an "
+                        f"episode's end (those that do: {held})")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -117,6 +124,10 @@ class Method:
       feature_matching: a feature-matching method (a row of the sweep's
         "features" table).
       baseline: a run of it runs the polynomial baseline beside it (``cfg.baseline``).
+      holds_ends: its step can hold a terminated episode's last state to the horizon
+        (``StaticConfig.hold_ends``: a reward of states, trained through
+        ``jaxirl.irl.make_irl``); where episodes terminate it does by default
+        (``RunConfig.hold_ends``).
       sweep: ``(sweep_cfg, data, progress, t0) -> SweepPart``; None: its seeds
         stacked through ``setup`` (``sweep_seeds``).
       reward_meta: ``cfg -> dict`` saved beside the learned reward (reward.json).
@@ -137,6 +148,7 @@ class Method:
     stop_metric: tuple[str, str] | None = None
     feature_matching: bool = False
     baseline: bool = False
+    holds_ends: bool = False
     sweep: Callable[..., SweepPart] | None = None
     reward_meta: Callable[[Any], dict] | None = None
     row_name: str | None = None

@@ -149,4 +149,5 @@ NEAREST_METHOD = Method(
     name="nearest", label="nearest expert state", short="nearest",
     scored_policy="learned_reward_policy", setup=setup, learned_reward=learned_reward,
     check=check, features="nearest", stop_metric=("reward_return", "max"),
+    holds_ends=True,
 )

@@ -117,5 +117,5 @@ POLY_METHOD = Method(
     name="poly", label="polynomial feature matching", short="polynomial",
     scored_policy="learned_reward_policy", setup=setup, learned_reward=learned_reward,
     figures=figures, check=check, features="poly", feature_matching=True, sweep=sweep,
-    row_name="polynomial", stop_metric=GAP,
+    row_name="polynomial", stop_metric=GAP, holds_ends=True,
 )

@@ -197,6 +197,7 @@ RBF_METHOD = Method(
     name="rbf", label="RBF", short="RBF", scored_policy="learned_reward_policy",
     setup=setup, learned_reward=learned_reward, figures=figures, check=check,
     features="rbf", feature_matching=True, baseline=True, sweep=sweep, stop_metric=GAP,
+    holds_ends=True,
     reward_meta=lambda cfg: {"env": cfg.spec.name, "width_method": cfg.width_method},
     tag=lambda cfg: cfg.width_method,
 )

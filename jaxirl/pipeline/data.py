@@ -77,7 +77,10 @@ def run_data(demo: demos.Demonstrations, horizon: int) -> RunData:
     obs = demos.expert_states(demo).astype(np.float32)
     live = np.float32(demos.live_fraction(demo, horizon))
     fit = obs[demos.supported_states(demo)]
-    return RunData(demo, obs, transitions, Expert(obs, live, _as_jax(demo.actions)), fit)
+    ends, held = demos.held_ends(demo, horizon)
+    expert = Expert(obs, live, _as_jax(demo.actions),
+                    *((ends, held) if len(held) else (None, None)))
+    return RunData(demo, obs, transitions, expert, fit)
 
 
 def _as_jax(actions: np.ndarray) -> np.ndarray:

@@ -72,21 +72,23 @@ def _first_key(key):
 
 
 def static_config(env, ppo_fields: tuple, ppo_updates: int, rollout_envs: int,
-                  rollout_steps: int, **ppo_overrides) -> config.StaticConfig:
+                  rollout_steps: int, hold_ends: bool = False, **ppo_overrides
+                  ) -> config.StaticConfig:
     """The harness's ``StaticConfig``: warm-started PPO of ``ppo_fields`` (the
     resolved ``RunConfig.ppo``) and ``ppo_updates`` updates an epoch
-    (``ppo_overrides`` on top), rollouts of ``rollout_envs x rollout_steps``."""
+    (``ppo_overrides`` on top), rollouts of ``rollout_envs x rollout_steps``, ends
+    held (``hold_ends``) or not."""
     pcfg = ppo.PPOConfig(**{**dict(ppo_fields), "num_updates": ppo_updates,
                             **ppo_overrides})
     return config.StaticConfig(env_name=env, ppo=pcfg, rollout_envs=rollout_envs,
-                               rollout_steps=rollout_steps)
+                               rollout_steps=rollout_steps, hold_ends=hold_ends)
 
 
 def shapes(cfg) -> tuple:
     """What shapes a compiled program: environment, PPO settings and updates,
-    rollout size."""
+    rollout size, whether episodes' ends are held (``RunConfig.hold_ends``)."""
     return (cfg.env, tuple(cfg.ppo), int(cfg.ppo_updates), int(cfg.rollout_envs),
-            int(cfg.expert_steps))
+            int(cfg.expert_steps), bool(cfg.hold_ends))
 
 
 def with_demonstrations(cfg, data: RunData):

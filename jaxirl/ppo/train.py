@@ -72,6 +72,17 @@ def _normalise_reward(
     return scaled, ret_stats, disc_ret
 
 
+def _held_reward(reward_fn: RewardFn, reward_params: Any, traj: Step,
+                 reward_inputs: Callable | None = None) -> jax.Array:
+    """``[T, B]`` the reward of holding each step's ``final_obs`` (no action)."""
+    x = traj.final_obs
+    if reward_inputs is not None:
+        x = reward_inputs(x, jnp.zeros_like(traj.action))
+    flat = x.reshape(-1, x.shape[-1])
+    return jnp.reshape(reward_fn(reward_params, flat),
+                       traj.true_reward.shape).astype(jnp.float32)
+
+
 def _run_epochs(
     apply_fn: Callable,
     discrete: bool,
@@ -258,6 +269,7 @@ def make_learner(env: str | EnvSpec, config: PPOConfig) -> PPOLearner:
 def make_ppo(
     env: str | EnvSpec, config: PPOConfig, reward_fn: RewardFn | None = None,
     reward_inputs: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
+    hold_ends: bool = False,
 ) -> tuple[Callable[[PRNGKey], PPOState], Callable[[PPOState, Any], tuple]]:
     """Builds the pure ``init`` and ``train`` functions.
 
@@ -270,6 +282,11 @@ def make_ppo(
       reward_inputs: ``(obs [T, B, d], action [T, B, ...]) -> [T, B, D]``, what
         ``reward_fn`` reads of each transition instead of ``obs`` (a reward of states
         and actions: ``RewardFamily.inputs``); None: the observations.
+      hold_ends: a terminated episode holds its last state: the terminated step
+        earns, on top of its own reward, ``gamma / (1 - gamma)`` times ``reward_fn``
+        there (no action), what holding it for ever would pay, discounted
+        (``StaticConfig.hold_ends``; with ``reward_fn`` only). It is part of the
+        step's reward, so ``normalize_reward`` scales and clips it as any other.
 
     Returns:
       ``(init, train)``: ``init(key) -> PPOState`` and
@@ -286,8 +303,12 @@ def make_ppo(
     def train(ppo_state: PPOState, reward_params: Any) -> tuple[PPOState, dict]:
         def body(state, _):  # one PPO update: rollout, the reward, GAE, epochs
             c = learner.collect(state)
-            return learner.learn(state, c, _optimised_reward(
-                reward_fn, reward_params, c.traj, reward_inputs))
+            reward = _optimised_reward(reward_fn, reward_params, c.traj, reward_inputs)
+            if hold_ends and reward_fn is not None:
+                held = _held_reward(reward_fn, reward_params, c.traj, reward_inputs)
+                reward = reward + (c.traj.terminated * held
+                                   * (config.gamma / (1.0 - config.gamma)))
+            return learner.learn(state, c, reward)
 
         return jax.lax.scan(body, ppo_state, None, config.num_updates)
 
