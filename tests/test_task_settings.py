@@ -325,3 +325,19 @@ def test_only_the_methods_that_hold_ends_hold_them_and_never_beside_absorbing():
                        ({"hold_ends": True, "method": "gail"}, "does not hold")):
         with pytest.raises(UserError, match=words):
             check_counts(RunConfig(env="CartPole-v1", **bad).resolved())
+
+
+def test_a_sweeps_method_that_cannot_hold_ends_takes_the_absorbing_state():
+    # A sweep resolves its settings once (rbf's: ends held on CartPole-v1); GAIL's
+    # row then takes the absorbing state, as its own run would, and poly's keeps them.
+    from types import SimpleNamespace
+
+    from jaxirl.methods.base import get_method
+    from jaxirl.methods.shared import sweep_config
+
+    scfg = SimpleNamespace(run=RunConfig(env="CartPole-v1").resolved(), method_epochs=None)
+    gail = sweep_config(scfg, get_method("gail"))
+    assert (gail.hold_ends, gail.absorbing) == (False, True)
+    assert gail.absorbing == RunConfig(env="CartPole-v1", method="gail").resolved().absorbing
+    poly = sweep_config(scfg, get_method("poly"))
+    assert (poly.hold_ends, poly.absorbing) == (True, False)

@@ -82,9 +82,9 @@ def test_evaluations_on_the_worker_thread_give_the_inline_numbers(demo_file, tmp
     ta, tb = (json.load(open(tmp_path / d / "table_row.json")) for d in "ab")
     assert ta["returns"] == tb["returns"]
     assert ta["poly_baseline"] == tb["poly_baseline"]
-    # CartPole-v1 terminates (the absorbing state trains a bias): both signs of it;
-    # it has no action that does nothing, so no still policy
-    controls = ["bias_control", "flipped_bias_control", "random_control"]
+    # CartPole-v1 terminates, and its ends are held (the bias learns nothing, so it
+    # has no negated twin); it has no action that does nothing, so no still policy
+    controls = ["bias_control", "random_control"]
     assert list(ta["returns"]) == ["expert", "irl_policy", "learned_reward_policy",
                                    *controls, "random_policy", "poly_baseline"]
 

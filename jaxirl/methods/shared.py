@@ -42,9 +42,14 @@ def scored_returns(method: Method, cfg, s: Setup, final, data,
 
 def sweep_config(scfg, method: Method):
     """The ``RunConfig`` of ``method`` in a sweep (its seeds' single runs, but for the
-    seed): the sweep's run settings with that method and its epochs."""
+    seed): the sweep's run settings with that method and its epochs. A method that
+    cannot hold an episode's end (``Method.holds_ends``) takes the absorbing state
+    where the sweep's settings hold them, as its own run's defaults would."""
     epochs = (scfg.method_epochs or {}).get(method.name, scfg.run.epochs)
-    return dataclasses.replace(scfg.run, method=method.name, epochs=epochs)
+    run = dataclasses.replace(scfg.run, method=method.name, epochs=epochs)
+    if run.hold_ends and not method.holds_ends:
+        run = dataclasses.replace(run, hold_ends=False, absorbing=True)
+    return run
 
 
 def sweep_seeds(method: Method, scfg, data, progress: bool, t0: float) -> SweepPart:
