@@ -18,10 +18,14 @@ from jaxirl import demos, distributed, sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # The smallest sweep of tests/test_sweep.py: 2 methods x 2 K x 2 seeds, 2 epochs,
-# without the controls (what is compared is how the processes split the work).
+# without the controls (what is compared is how the processes split the work). With
+# the absorbing state: a split changes XLA's float32 reductions in their last bits,
+# and with held ends (the default) these tiny policies' PPO turns those bits into a
+# different fresh return on CartPole-v1 (478.0 against 500.0 over 2 episodes); the
+# absorbing state's learned constant leaves the outcome where it is.
 SMALL = ["--env", "CartPole-v1", "--k", "2,3", "--width-methods", "cluster,learned",
          "--seeds", "2", "--epochs", "2", "--ppo-updates", "3", "--eval-episodes", "2",
-         "--no-baseline", "--no-controls", "--quiet"]
+         "--absorbing", "--no-baseline", "--no-controls", "--quiet"]
 
 
 # ------------------------------------------------------------- user mistakes
