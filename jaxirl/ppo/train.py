@@ -44,11 +44,16 @@ def _optimised_reward(
     ``reward_inputs(s_t, a_t)``), or the env's."""
     if reward_fn is None:
         return traj.true_reward
-    x = traj.obs if reward_inputs is None else reward_inputs(traj.obs, traj.action)
+    return _reward_of(reward_fn, reward_params, traj.obs, traj.action, reward_inputs)
+
+
+def _reward_of(reward_fn: RewardFn, reward_params: Any, obs: jax.Array,
+               action: jax.Array, reward_inputs: Callable | None) -> jax.Array:
+    """``[T, B]`` ``reward_fn`` on ``obs [T, B, d]`` (or ``reward_inputs(obs,
+    action)``)."""
+    x = obs if reward_inputs is None else reward_inputs(obs, action)
     flat = x.reshape(-1, x.shape[-1])
-    return jnp.reshape(
-        reward_fn(reward_params, flat), traj.true_reward.shape
-    ).astype(jnp.float32)
+    return jnp.reshape(reward_fn(reward_params, flat), obs.shape[:2]).astype(jnp.float32)
 
 
 def _normalise_reward(
@@ -75,12 +80,8 @@ def _normalise_reward(
 def _held_reward(reward_fn: RewardFn, reward_params: Any, traj: Step,
                  reward_inputs: Callable | None = None) -> jax.Array:
     """``[T, B]`` the reward of holding each step's ``final_obs`` (no action)."""
-    x = traj.final_obs
-    if reward_inputs is not None:
-        x = reward_inputs(x, jnp.zeros_like(traj.action))
-    flat = x.reshape(-1, x.shape[-1])
-    return jnp.reshape(reward_fn(reward_params, flat),
-                       traj.true_reward.shape).astype(jnp.float32)
+    return _reward_of(reward_fn, reward_params, traj.final_obs,
+                      jnp.zeros_like(traj.action), reward_inputs)
 
 
 def _run_epochs(
