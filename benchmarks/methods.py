@@ -6,8 +6,10 @@ baselines (the nearest-expert-state reward, PWIL) in one harness.
                                  [--json FILE]
 
 Each (environment, method, seed) is one ``python -m jaxirl.train --method M --seed S``
-run, in this process (``jaxirl.runs.run``, a temporary run directory, the controls
-and the polynomial baseline off): the cached expert of that seed and its
+run in a process of its own (``benchmarks.provenance.train_once``: one process's
+compiled programs for dozens of runs outgrow what XLA:CPU can map), under ``--out``
+(default a temporary directory; runs there made by this code are reused), the controls
+and the polynomial baseline off: the cached expert of that seed and its
 demonstrations, the method's default epochs, and the true return of the policy the
 method is scored by (its ``Method.scored_policy``: the fresh PPO policy on the learned
 reward for rbf, poly, AIRL and nearest, GAIL's and PWIL's own policies, the BC
@@ -16,8 +18,8 @@ gymnasium episodes. Normalised return: ``(score - random) / (expert - random)``
 (``scoring.normalised``) with that seed's expert (its demonstrations' mean return) and
 uniform random actions. The table gives, per method, the mean ± std over seeds of the
 raw and normalised returns, the worst seed's normalised return, and the wall time
-(all seeds together, and per seed; the first seed pays the compilations, the
-persistent compilation cache is off so every run of the benchmark compiles alike).
+(all seeds together, and per seed: each run's own, its compilations included; the
+persistent compilation cache is off, so every run of the benchmark compiles alike).
 ``--json FILE`` also writes every seed's figures with the command, commit, versions,
 device and date.
 """
@@ -29,7 +31,6 @@ import os
 import platform
 import sys
 import tempfile
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
@@ -37,19 +38,23 @@ os.environ.setdefault("JAXIRL_COMPILE_CACHE", "0")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmarks.provenance import provenance, write_json
-from jaxirl import methods, runs, scoring  # noqa: E402
+from benchmarks.provenance import provenance, train_once, write_json  # noqa: E402
+from jaxirl import methods, scoring  # noqa: E402
 from jaxirl.run_config import RunConfig  # noqa: E402
 
 
-def run_one(env: str, method: str, seed: int, episodes: int, root: str) -> dict:
-    cfg = RunConfig(env=env, method=method, seed=seed, eval_episodes=episodes,
-                    controls=False, baseline=False,
-                    out=os.path.join(root, f"{env.replace('/', '-')}-{method}-s{seed}"))
-    cfg = cfg.resolved()
-    t0 = time.perf_counter()
-    row = runs.run(cfg, progress=False, log=lambda *_: None)
-    wall = time.perf_counter() - t0
+def run_one(env: str, method: str, seed: int, episodes: int, root: str) -> dict | None:
+    """One run's figures; None where its process failed (its status printed)."""
+    cfg = RunConfig(env=env, method=method, seed=seed).resolved()
+    out = os.path.join(root, f"{cfg.spec.slug}-{method}-s{seed}")
+    rc, row = train_once(out, ["--env", env, "--method", method, "--seed", str(seed),
+                               "--eval-episodes", str(episodes), "--no-controls",
+                               "--no-baseline", "--quiet", "--no-compile-cache"])
+    if row is None:
+        print(f"{env} {method} seed {seed}: the run failed (status {rc})",
+              file=sys.stderr)
+        return None
+    wall = row["timings_s"]["total_s"]
     r = row["returns"]
     key = row["scored_policy"]
     score = r[key]["mean"]
@@ -102,6 +107,7 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1")
     p.add_argument("--episodes", type=int, default=100, help="gymnasium episodes")
     p.add_argument("--json", help="also write the per-seed results here")
+    p.add_argument("--out", help="where the runs go (default: a temporary directory)")
     args = p.parse_args(argv)
     envs_ = [e.strip() for e in args.envs.split(",") if e.strip()]
     ms = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -111,11 +117,14 @@ def main(argv=None) -> int:
     print(f"jax {jax.__version__}, {jax.devices()[0].platform} x{len(jax.devices())}, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     results = []
-    with tempfile.TemporaryDirectory() as root:
+    with tempfile.TemporaryDirectory() as tmp:
+        root = args.out or tmp
         for env in envs_:
             for m in ms:
                 for seed in range(args.seeds):
                     r = run_one(env, m, seed, args.episodes, root)
+                    if r is None:
+                        return 1
                     results.append(r)
                     print(f"{env} {m} seed {seed}: {r['score']:.1f} (normalised "
                           f"{r['normalised']:.3f}, {r['epochs']} epochs x "
