@@ -13,16 +13,71 @@ import dataclasses
 
 import envs
 from jaxirl.errors import UserError
-from jaxirl.geometry import GEOMETRIES
+from jaxirl.methods import get_methods, method_names
+from jaxirl.methods.options import Option
 from jaxirl.ppo.config import PPOConfig
 from jaxirl.run_config import DEFAULT_ENV, RunConfig, ppo_fields, unused_dir
 
 
-def add_run_arguments(p: argparse.ArgumentParser) -> None:
-    """The run settings of ``RunConfig`` that both commands take: the task and its
-    reward's units, then the budgets and the rest, in that order in ``--help``."""
+def add_run_arguments(p: argparse.ArgumentParser, exclude: tuple[str, ...] = ()
+                      ) -> None:
+    """The run settings of ``RunConfig`` that both commands take: the task, the
+    budgets and the rest, then each method's own options (``add_method_arguments``;
+    but the fields in ``exclude``, which the command declares its own way), in that
+    order in ``--help``."""
     _task_arguments(p.add_argument)
     _budget_arguments(p.add_argument)
+    add_method_arguments(p, exclude)
+
+
+def _readers(field: str) -> tuple[str, ...]:
+    """The registered methods that read the option ``field``."""
+    return tuple(m.name for m in get_methods(method_names())
+                 if any(o.field == field for o in m.options))
+
+
+def _listed(names: tuple[str, ...]) -> str:
+    """``("rbf", "poly", "nearest")`` -> ``"rbf, poly and nearest"``."""
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def method_options() -> dict[str, Option]:
+    """Every registered method's options by field, in the order the methods list
+    them."""
+    out: dict[str, Option] = {}
+    for m in get_methods(method_names()):
+        for o in m.options:
+            if out.setdefault(o.field, o) != o:
+                raise ValueError(f"two methods declare the option {o.field!r} "
+                                 "differently")
+    return out
+
+
+def add_method_arguments(p: argparse.ArgumentParser, exclude: tuple[str, ...] = ()
+                         ) -> None:
+    """The methods' own options (``Method.options``), one ``--help`` group for each
+    set of methods that read the same ones ("options of rbf and poly")."""
+    groups: dict[tuple[str, ...], argparse._ArgumentGroup] = {}
+    for field, o in method_options().items():
+        if field in exclude:
+            continue
+        readers = _readers(field)
+        if readers not in groups:
+            groups[readers] = p.add_argument_group(f"options of {_listed(readers)}")
+        groups[readers].add_argument(*o.flags, **o.kw())
+
+
+def check_method_options(args: argparse.Namespace, methods: tuple[str, ...]) -> None:
+    """``UserError`` (one line) for an option set away from its default that none of
+    ``methods`` reads: a flag silently ignored is a setting the user did not get."""
+    for field, o in method_options().items():
+        if not hasattr(args, field) or getattr(args, field) == _default(o):
+            continue
+        readers = _readers(field)
+        if not set(readers) & set(methods):
+            run = (f"--method {methods[0]} does not read it" if len(methods) == 1
+                   else f"none of --methods {','.join(methods)} reads it")
+            raise UserError(f"{o.flags[0]} is an option of {_listed(readers)}; {run}")
 
 
 def _task_arguments(a) -> None:
@@ -42,43 +97,6 @@ def _task_arguments(a) -> None:
       "(default: the task's, jaxirl.task_settings)")
     a("--expert-steps", type=int, help="steps per generated demonstration episode "
       "(default: the task's); also the IRL rollout length")
-    a("--k-candidates", help="bandit arms, comma-separated (default: the task's)")
-    a("--bandit-trials", type=int, help="bandit pulls (default: the task's)")
-    a("--coverage", type=float, default=0.5,
-      help="kernel widths are at least this fraction of the distance to the nearest "
-      "other centre (0: the raw width methods; see jaxirl.widths)")
-    a("--scale-floor", type=float, default=1.0,
-      help="the reward's standardised units are at least this fraction of the spread "
-      "of the environment's start states, per coordinate (a very steady "
-      "demonstrator otherwise gives a needle of a reward); a coordinate the reset "
-      "does not randomise, or that the expert leaves as it was drawn, is scaled with "
-      "the others; 0: the expert's own std (default: %(default)s; --geometry expert "
-      "only)")
-    a("--geometry", default="expert", choices=tuple(GEOMETRIES),
-      help="the units the reward's kernels measure distance in: expert, the "
-      "expert's std (with --scale-floor); relevance, inferred from the "
-      "demonstrations and the start states: never narrower than where a learner "
-      "starts, coordinates the expert leaves as they were drawn all but ignored, "
-      "--scale-floor unused (see jaxirl.geometry)")
-    a("--contrast", action=argparse.BooleanOptionalAction, default=True,
-      help="--geometry expert: shrink what no action moves and the expert does not "
-      "follow (moving distractors; not a target the expert goes to) to a twentieth, "
-      "so the kernels ignore it (see jaxirl.geometry); on by default")
-    a("--action-cost", action="store_true",
-      help="rbf and poly: a reward of the state and the action, the state reward plus "
-      "a learned weight on the action's mean square (continuous actions; see "
-      "jaxirl.families.action_cost), for tasks that charge for the action")
-    a("--outside", action=argparse.BooleanOptionalAction, default=None,
-      help="rbf: learn a weight on lying outside every kernel (the feature "
-      "1 - max_k phi_k; see jaxirl.families.rbf), so that leaving the expert's states "
-      "earns what the demonstrations say of it rather than the bias. Default: on "
-      "where there are no absorbing states (--absorbing: there the learned constant "
-      "prices leaving, by ending the episode; with --hold-ends there are none)")
-    a("--ard", action=argparse.BooleanOptionalAction, default=False,
-      help="rbf: learn a metric every kernel shares, one scale a standardised "
-      "coordinate (automatic relevance determination; see jaxirl.families.rbf), with "
-      "the widths (--width-method learned): the kernels become functions of the "
-      "coordinates along which the expert and the policy differ")
 
 
 def _budget_arguments(a) -> None:
@@ -102,15 +120,6 @@ def _budget_arguments(a) -> None:
       "repeatable), e.g. --ppo gamma=0.99 --ppo num_envs=32")
     a("--rollout-envs", type=int, default=32, help="environments of each epoch's "
       "rollout (the policy's feature expectations)")
-    a("--lr", type=float, default=1.0,
-      help="step size of the reward weights (the report's 0.01 leaves the reward too "
-      "weak for PPO: see the docs, method page)")
-    a("--lr-decay", type=float, default=1.0, help="per-epoch decay of --lr")
-    a("--l2", type=float, default=0.0, help="L2 penalty on the reward weights")
-    a("--width-lr", type=float, default=0.05, help="Adam step of the learned log widths")
-    a("--width-reg", type=float, default=0.1,
-      help="pull of learned log widths toward their initial values")
-    a("--learn-centres", action="store_true", help="learned method: move centres too")
     a("--absorbing", action=argparse.BooleanOptionalAction, default=None,
       help="treat an episode's termination as entering an absorbing state for the "
       "rest of the rollout's horizon and learn the reward's constant from it (DAC; "
@@ -134,6 +143,13 @@ def _budget_arguments(a) -> None:
     a("--no-compile-cache", dest="compile_cache", action="store_false",
       help="do not reuse or keep compiled programs (the persistent compilation "
       "cache under $JAXIRL_CACHE/xla is on by default)")
+
+
+def _default(o: Option):
+    """What ``argparse`` leaves in ``o.field`` when its flag is not given."""
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument(*o.flags, **o.kw())
+    return p.get_default(o.field)
 
 
 def ints(text: str | None, flag: str) -> tuple[int, ...] | None:

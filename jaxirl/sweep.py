@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     a("--seeds", type=int, default=3, help="seeds per configuration")
     a("--chunk-size", type=int,
       help="configurations per vmapped call, to bound memory (default: all at once)")
-    cli.add_run_arguments(p)
+    cli.add_run_arguments(p, exclude=("k", "width_method"))
     a("--out", help="sweep directory (default: sweeps/<env>)")
     distributed.add_arguments(p)
     return p
@@ -81,6 +81,7 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
              tuple(dict.fromkeys(m for m in listed if m)))
     if not names:
         raise UserError("--methods names no method")
+    cli.check_method_options(args, tuple(m.name for m in get_methods(names)))
     # jaxirl.train's defaults: each method's own epochs unless --epochs
     epochs = {m.name: rc.epochs * (1 if args.epochs is not None else m.epoch_scale)
               for m in get_methods(names)}

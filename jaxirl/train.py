@@ -39,11 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     a = p.add_argument
     a("--method", default="rbf", choices=method_names(),
       help="; ".join(f"{m.name}: {m.label}" for m in get_methods(method_names()))
-      + " (jaxirl.methods). The K, width and reward-step options are rbf's "
-      "(--lr, --l2 also poly's)")
-    a("--k", type=int, help="number of RBF centres; default: chosen by the UCB1 bandit")
-    a("--width-method", default="learned",
-      help="kernel widths: fixed, density, cluster, covariance, learned")
+      + " (jaxirl.methods); each method's own options are listed under it below")
     cli.add_run_arguments(p)
     a("--out", help="run directory (default runs/<env>-<width-method>-s<seed>, or "
       "runs/<env>-<method>-s<seed> for a method other than rbf; where that is taken, the "
@@ -55,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The resolved ``RunConfig`` of parsed arguments."""
+    cli.check_method_options(args, (args.method,))
     return cli.run_config(args)
 
 

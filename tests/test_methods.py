@@ -353,6 +353,43 @@ def test_a_new_method_is_one_value(demo_file, tmp_path, monkeypatch, capsys):
     assert "| toy |" in table, table
 
 
+def test_a_method_owns_its_options(monkeypatch):
+    # The flags a method reads are its own: --help lists each under the methods that
+    # read it (from the registry, a toy method's too), and a flag that no method of
+    # the run reads is one error line, in both commands.
+    import dataclasses
+
+    from jaxirl import cli, sweep
+    from jaxirl import methods as m
+    from jaxirl.errors import UserError
+    from jaxirl.methods import options
+
+    toy = dataclasses.replace(_toy_method(), options=(options.LR,))
+    monkeypatch.setitem(m.base._METHODS, "toy", toy)
+    text = train.build_parser().format_help()
+    group = text[text.index("options of rbf, poly and toy:"):]
+    assert group.split("\n")[1].lstrip().startswith("--lr"), group
+    assert "options of rbf, nearest and pwil:" in text  # the reward's units
+    for args in (["--method", "toy", "--lr", "0.5"], ["--method", "rbf", "--ard"],
+                 ["--method", "nearest", "--geometry", "relevance"]):
+        cli.check_method_options(train.build_parser().parse_args(args), (args[1],))
+    for args, line in (
+            (["--method", "toy", "--l2", "1"],
+             "--l2 is an option of rbf and poly; --method toy does not read it"),
+            (["--method", "gail", "--no-outside"],
+             "--outside is an option of rbf; --method gail does not read it"),
+            (["--method", "bc", "--k", "3"], "--k is an option of rbf;")):
+        with pytest.raises(UserError, match=line):
+            train.config_from_args(train.build_parser().parse_args(args))
+    # a sweep: a flag counts when any of its methods reads it
+    sweep.config_from_args(sweep.build_parser().parse_args(
+        ["--methods", "rbf,gail", "--coverage", "0.3", "--k", "2,3"]))
+    with pytest.raises(UserError, match="--coverage is an option of rbf; none of "
+                       "--methods gail,bc reads it"):
+        sweep.config_from_args(sweep.build_parser().parse_args(
+            ["--methods", "gail,bc", "--coverage", "0.3"]))
+
+
 def test_resumed_gail_run_equals_uninterrupted(demo_file, tmp_path, monkeypatch):
     from jaxirl import checkpoint
 

@@ -181,6 +181,7 @@ BAD_INPUTS = [
     ("coverage", "--coverage must be a finite number >= 0"),
     ("fresh", "--fresh-epochs must be >= 1"),
     ("ard", "--ard learns the metric with the widths: it needs --width-method learned"),
+    ("option", "is an option of rbf; --method gail does not read it"),
 ]
 
 
@@ -203,6 +204,8 @@ def _bad_args(case, demo_file, tmp_path) -> list[str]:
         args += ["--fresh-epochs", "0"]
     elif case == "ard":
         args += ["--ard", "--width-method", "cluster"]
+    elif case == "option":
+        args += ["--method", "gail", "--ard"]
     return args
 
 

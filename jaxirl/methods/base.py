@@ -133,6 +133,9 @@ class Method:
       reward_meta: ``cfg -> dict`` saved beside the learned reward (reward.json).
       row_name: its ``method`` in a sweep's rows (default ``name``).
       tag: ``cfg -> str`` in the default run directory's name (default ``name``).
+      options: the ``RunConfig`` fields of its own it reads, with their flags
+        (``jaxirl.methods.options``): the commands show each under the methods
+        that read it and refuse one that no method of the run reads.
     """
 
     name: str
@@ -153,6 +156,7 @@ class Method:
     reward_meta: Callable[[Any], dict] | None = None
     row_name: str | None = None
     tag: Callable[[Any], str] | None = None
+    options: tuple = ()  # of jaxirl.methods.options.Option
 
     def out_tag(self, cfg) -> str:
         """What names a run of it in ``runs/<env>-<tag>-s<seed>``."""

@@ -33,6 +33,7 @@ from jaxirl.families import register_family
 from jaxirl.families.base import RewardFamily, standardised_rows
 from jaxirl.features import (Standardiser, basis_meta, fit_standardiser, standardise,
                              template_standardiser)
+from jaxirl.methods import options
 from jaxirl.methods.base import LearnedReward, Method, Setup
 from jaxirl.methods.poly import check  # the counts and --action-cost, as poly's
 from jaxirl.methods.shared import initial_states
@@ -150,4 +151,5 @@ NEAREST_METHOD = Method(
     scored_policy="learned_reward_policy", setup=setup, learned_reward=learned_reward,
     check=check, features="nearest", stop_metric=("reward_return", "max"),
     holds_ends=True,
+    options=options.UNITS,
 )

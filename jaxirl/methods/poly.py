@@ -16,6 +16,7 @@ import numpy as np
 from jaxirl import distributed, outputs, pipeline, plots, scoring
 from jaxirl.evaluation import summarise_returns
 from jaxirl.families import POLY
+from jaxirl.methods import options
 from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
 from jaxirl.methods.shared import initial_states, method_row, sweep_config
 from jaxirl.pipeline import stack
@@ -118,4 +119,5 @@ POLY_METHOD = Method(
     scored_policy="learned_reward_policy", setup=setup, learned_reward=learned_reward,
     figures=figures, check=check, features="poly", feature_matching=True, sweep=sweep,
     row_name="polynomial", stop_metric=GAP, holds_ends=True,
+    options=options.FEATURE_MATCHING,
 )

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 
 from jaxirl import ppo
 from jaxirl.features import Standardiser, fit_standardiser, standardise
+from jaxirl.methods import options
 from jaxirl.methods.base import Method, Setup
 from jaxirl.methods.poly import check  # the counts and --action-cost, as poly's
 from jaxirl.methods.shared import initial_states
@@ -211,4 +212,5 @@ def setup(cfg, data, seeds=None) -> Setup:
 PWIL_METHOD = Method(
     name="pwil", label="PWIL", short="PWIL", scored_policy="irl_policy", setup=setup,
     check=check, stop_metric=("reward_return", "max"),
+    options=options.UNITS,
 )

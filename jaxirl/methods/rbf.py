@@ -22,6 +22,7 @@ from jaxirl.errors import UserError
 from jaxirl.families import RBF
 from jaxirl.families.rbf import with_ard
 from jaxirl.geometry import GEOMETRIES
+from jaxirl.methods import options
 from jaxirl.methods.base import LearnedReward, Method, Setup, SweepPart, check_counts
 from jaxirl.methods.poly import GAP
 from jaxirl.methods.shared import method_row, sweep_config
@@ -200,4 +201,5 @@ RBF_METHOD = Method(
     holds_ends=True,
     reward_meta=lambda cfg: {"env": cfg.spec.name, "width_method": cfg.width_method},
     tag=lambda cfg: cfg.width_method,
+    options=options.RBF,
 )
