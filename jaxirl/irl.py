@@ -222,6 +222,24 @@ class IRL(NamedTuple):
     init_policy: Callable[[PRNGKey], ppo.PPOState]
 
 
+def _expert_inputs(family: RewardFamily, expert: Expert, hold_ends: bool):
+    """``(inputs, weights)`` of the expert's side: its states (and actions) as the
+    family takes them, unweighted; with held ends each episode's last state held to
+    the horizon (``expert_held``)."""
+    if hold_ends:
+        return expert_held(family, expert)
+    return family.inputs(expert.obs, expert.actions), None
+
+
+def _policy_inputs(family: RewardFamily, traj, weights: jax.Array, hold_ends: bool):
+    """``(inputs, weights)`` of the rollout's side: its first episodes' steps
+    (``weights``); with held ends each one's last state held to the horizon
+    (``policy_held``)."""
+    if hold_ends:
+        return policy_held(family, traj, weights)
+    return family.inputs(traj.obs, traj.action), weights
+
+
 def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
     """Builds ``init`` and the pure epoch step ``irl_step(state, expert)``.
 
@@ -266,18 +284,14 @@ def make_irl(cfg: StaticConfig, family: RewardFamily) -> IRL:
     def step(state: IRLState, expert) -> tuple[IRLState, dict]:
         hp, params = state.hparams, state.reward_params
         expert = as_expert(expert)
-        expert_obs, expert_w = family.inputs(expert.obs, expert.actions), None
-        if cfg.hold_ends:
-            expert_obs, expert_w = expert_held(family, expert)
+        expert_obs, expert_w = _expert_inputs(family, expert, cfg.hold_ends)
         expert_live = jnp.where(hp.absorbing > 0, expert.live, 1.0)
         key, k_roll = jax.random.split(state.key)
         ppo_state, ppo_metrics = ppo_train(state.ppo_state, params)
         traj = jax.lax.stop_gradient(roll(ppo_state, k_roll))
         weights = first_episode_weights(traj)
         policy_live = policy_live_fraction(traj, weights, hp)
-        policy_obs, policy_w = family.inputs(traj.obs, traj.action), weights
-        if cfg.hold_ends:
-            policy_obs, policy_w = policy_held(family, traj, weights)
+        policy_obs, policy_w = _policy_inputs(family, traj, weights, cfg.hold_ends)
         mu_e, mu_p = feature_expectations(family, params, expert_obs, policy_obs,
                                           policy_w, expert_w)
         new, opt_state, loss = update_reward(

@@ -111,13 +111,7 @@ __all__ = [
     "median_heuristic",
 ]
 
-WIDTH_METHODS: tuple[str, ...] = (
-    "fixed",
-    "density",
-    "cluster",
-    "covariance",
-    "learned",
-)
+WIDTH_METHODS: tuple[str, ...] = ("fixed", "density", "cluster", "covariance", "learned")
 COVERAGE: float = 0.5
 
 
