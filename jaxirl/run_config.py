@@ -71,7 +71,7 @@ class RunConfig:
     baseline: bool = True
     out: str | None = None
     cache_dir: str | None = None
-    method: str = "rbf"  # rbf | poly | gail | airl | bc (jaxirl.methods)
+    method: str = "rbf"  # a registered method (jaxirl.methods.method_names())
 
     @property
     def spec(self) -> envs.EnvSpec:
