@@ -164,8 +164,8 @@ def test_two_default_runs_at_once_with_an_empty_cache_both_finish(tmp_path):
     # enough for that.
     env = dict(os.environ, JAXIRL_CACHE=str(tmp_path / "cache"))
     cmd = [sys.executable, "-m", "jaxirl.train", "--env", "CartPole-v1",
-           "--demonstrator", "scripted", "--expert-episodes", "2", *TINY,
-           "--method", "bc"]
+           "--demonstrator", "scripted", "--expert-episodes", "2", *TINY[:-2],
+           "--method", "bc"]  # TINY less --k 2, an option bc does not read
     procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
