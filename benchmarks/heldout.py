@@ -39,7 +39,11 @@ def tasks(text: str) -> list[int]:
 
 def verdict(row: dict) -> dict:
     """The task's figures: the fresh policy's normalised score, the best control or
-    reference (``*_control``, ``still_policy``) and whether the task was learnt."""
+    reference (``*_control``, ``still_policy``), whether the task was learnt, and
+    ``true_reward``, PPO's on the true reward with the fresh policy's settings, budget
+    and initial policy (its last rollout return, normalised; the run's
+    ``learnability``): where it is far above the fresh policy, the reward is short,
+    not the budget."""
     norm = row.get("normalised", {})
     fresh = norm.get("learned_reward_policy")
     others = {k: v for k, v in norm.items()
@@ -47,7 +51,12 @@ def verdict(row: dict) -> dict:
     best = max(others, key=others.get) if others else None
     learnt = (fresh is not None and fresh >= THRESHOLD
               and all(fresh > v for v in others.values()))
-    return {"fresh": fresh, "best_other": best,
+    true = (row.get("learnability") or {}).get("true_reward") or []
+    returns = row.get("returns", {})
+    rand, expert = (returns.get(k, {}).get("mean") for k in ("random_policy", "expert"))
+    true_reward = (None if not true or rand is None or expert in (None, rand)
+                   else (true[-1] - rand) / (expert - rand))
+    return {"fresh": fresh, "true_reward": true_reward, "best_other": best,
             "best_other_score": others.get(best), "learnt": bool(learnt),
             "stopping": {k: v.get("epochs") for k, v in (row.get("stopping") or {}
                                                           ).items()},
@@ -56,7 +65,8 @@ def verdict(row: dict) -> dict:
 
 def table(records: list[dict]) -> str:
     head = ["task", "dynamics", "n", "obs", "actions", "ends", "horizon", "cost",
-            "rotated", "fresh", "best other", "learnt", "epochs (IRL, fresh)", "s"]
+            "rotated", "fresh", "true reward", "best other", "learnt",
+            "epochs (IRL, fresh)", "s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in records:
         t, v = r["task"], r["result"]
@@ -68,7 +78,9 @@ def table(records: list[dict]) -> str:
             str(t["obs_dim"]), "discrete" if t["discrete"] else "continuous",
             "terminates" if t["terminates"] else "fixed", str(t["horizon"]),
             f"{t['action_cost']:.2f}", "yes" if t["rotated"] else "no",
-            f"{v['fresh']:.3f}", other, "yes" if v["learnt"] else "**no**",
+            f"{v['fresh']:.3f}",
+            "—" if v.get("true_reward") is None else f"{v['true_reward']:.3f}",
+            other, "yes" if v["learnt"] else "**no**",
             f"{stop.get('irl')}, {stop.get('learned_reward_policy')}",
             f"{v['wall_s']:.0f}"]) + " |")
     n = sum(r["result"]["learnt"] for r in records)

@@ -276,7 +276,8 @@ def heldout_page(src: Source, page_dir: str) -> str:
                     str(d["obs_dim"]), "discrete" if d["discrete"] else "continuous",
                     "terminates" if d["terminates"] else "fixed", str(d["horizon"]),
                     num(d["action_cost"], 2), "yes" if d["rotated"] else "no",
-                    num(v["fresh"], 3), other, "yes" if v["learnt"] else "**no**",
+                    num(v["fresh"], 3), num(v.get("true_reward"), 3), other,
+                    "yes" if v["learnt"] else "**no**",
                     f"{stop.get('irl')}, {stop.get('learned_reward_policy')}"])
     n = sum(t["result"]["learnt"] for t in rec["tasks"])
     share = n / len(rec["tasks"]) if rec["tasks"] else 0.0
@@ -296,10 +297,15 @@ def heldout_page(src: Source, page_dir: str) -> str:
         f"and the still policy). **{n} of {len(rec['tasks'])} learnt ({share:.0%})**: "
         f"{kinds[0]}, {kinds[1]}; IQM of the fresh policy "
         f"{iqm_cell(fresh, with_ci=True, with_worst=True)}. "
-        "Epochs: where the IRL run and the fresh policy stopped.\n\n"
+        "PPO on the true reward: a policy of the fresh policy's settings, budget and "
+        "initial policy trained on the true reward (its last rollout, normalised; — "
+        "where the record predates it), so a miss shows whether the reward or the "
+        "budget fell short. Epochs: where the IRL run and the fresh policy "
+        "stopped.\n\n"
         + table(["task", "dynamics", "controlled", "observed", "actions", "episodes",
                  "horizon", "action cost", "rotated", "fresh PPO, normalised",
-                 "best control or reference", "learnt", "epochs (IRL, fresh)"], out)
+                 "PPO on the true reward", "best control or reference", "learnt",
+                 "epochs (IRL, fresh)"], out)
         + "\n" + src.note(page_dir)
     )
 
